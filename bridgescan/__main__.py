@@ -1,0 +1,3 @@
+from bridgescan.cli import main
+
+main()

@@ -1,0 +1,1 @@
+"""Inspection mission planning, QGroundControl .plan files, and flying over MAVLink."""

@@ -1,0 +1,1 @@
+"""Stereo depth, map fusion, defects on the map, measurements, georeferencing and exports."""

@@ -1,0 +1,1 @@
+"""Key frames, place recognition, loop verification and a GTSAM pose graph."""

@@ -1,0 +1,1 @@
+"""Stereo MSCKF visual-inertial odometry on EuRoC/ASL flight logs."""
