@@ -121,7 +121,9 @@ class CameraCalibration:
         """Distorted pixel coordinates (N, 2) of points (N, 3) in the camera frame (z > 0)."""
         import cv2
 
-        p_cam = np.asarray(p_cam, dtype=np.float64).reshape(-1, 3)
+        p_cam = np.ascontiguousarray(np.asarray(p_cam, dtype=np.float64).reshape(-1, 3))
+        if len(p_cam) == 0:
+            return np.zeros((0, 2))
         px, _ = cv2.projectPoints(p_cam, np.zeros(3), np.zeros(3), self.K, self.dist)
         return px.reshape(-1, 2)
 
@@ -129,7 +131,7 @@ class CameraCalibration:
         """Normalised image coordinates (x/z, y/z) (N, 2) of distorted pixels (N, 2)."""
         import cv2
 
-        px = np.asarray(px, dtype=np.float64).reshape(-1, 1, 2)
+        px = np.ascontiguousarray(np.asarray(px, dtype=np.float64).reshape(-1, 1, 2))
         if len(px) == 0:
             return np.zeros((0, 2))
         return cv2.undistortPoints(px, self.K, self.dist).reshape(-1, 2)

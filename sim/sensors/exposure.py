@@ -1,0 +1,61 @@
+"""Camera response: auto-exposure, vignetting, shot and read noise, 8-bit quantisation."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sim.sensors.camera import ExposureConfig
+
+_NOISE_BANK = 1 << 22  # pre-drawn unit normals, sliced at random offsets per frame
+
+
+class SensorResponse:
+    """Turns radiance into 8-bit gray values. One instance drives both cameras of a stereo pair
+    (they share exposure, as the VI-Sensor's do). Auto-exposure reacts to the previous frame."""
+
+    def __init__(self, config: ExposureConfig, seed: int = 0):
+        self.config = config
+        self._rng = np.random.default_rng([seed, 0xCA3E7A])
+        self._bank = self._rng.standard_normal(_NOISE_BANK, dtype=np.float32)
+        self.exposure_s = config.fixed_exposure_s
+        self.gain = 1.0
+        self._primed = False
+
+    @property
+    def scale(self) -> float:
+        """DN per unit radiance for the current exposure and gain."""
+        return self.config.dn_per_radiance_s * self.exposure_s * self.gain
+
+    def prime(self, radiance: np.ndarray) -> None:
+        """Set the exposure straight from a first frame (as a camera does before streaming)."""
+        if self.config.auto and not self._primed:
+            mean = float(np.mean(radiance))
+            self._set_total(self.config.target_dn / max(mean, 1e-6))
+        self._primed = True
+
+    def _set_total(self, scale: float) -> None:
+        c = self.config
+        t = scale / c.dn_per_radiance_s
+        lo, hi = c.exposure_s
+        self.exposure_s = float(np.clip(t, lo, hi))
+        self.gain = float(np.clip(t / self.exposure_s, *c.gain))
+
+    def update(self, mean_dn: float) -> None:
+        """Auto-exposure step after a frame with mean gray value `mean_dn`."""
+        if not self.config.auto:
+            return
+        err = np.log(self.config.target_dn / max(mean_dn, 1.0))
+        self._set_total(self.scale * float(np.exp(self.config.adapt_rate * np.clip(err, -1.5, 1.5))))
+
+    def to_dn(self, radiance: np.ndarray, vignetting: np.ndarray) -> np.ndarray:
+        """uint8 image values of radiance (any shape matching vignetting) at the current exposure."""
+        c = self.config
+        signal = radiance * np.float32(self.scale) * vignetting
+        if c.noise:
+            e_per_dn = c.full_well_e / 255.0 / self.gain
+            var = np.maximum(signal, 0.0) / np.float32(e_per_dn) + np.float32((c.read_noise_e / e_per_dn) ** 2)
+            n = signal.size
+            start = int(self._rng.integers(0, _NOISE_BANK - n)) if n < _NOISE_BANK else 0
+            noise = self._bank[start:start + n].reshape(signal.shape)
+            signal = signal + np.sqrt(var) * noise
+        return np.clip(np.rint(signal), 0, 255).astype(np.uint8)
