@@ -1,0 +1,134 @@
+"""Detection over frames and flight logs: distance-dependent dense windows -> detections JSON lines,
+with an overlay image sequence or video on request."""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from deepinspect.checkpoint import ModelInfo, load_model
+from deepinspect.config import DetectConfig
+from deepinspect.dense import DenseClassifier, to_tensor
+from deepinspect.depth import depth_source
+from deepinspect.detections import DetectionsWriter, FrameDetections, Window
+from deepinspect.progress import progress_bar
+from deepinspect.scale import fill_depth, scale_bands
+from flightlog import FlightLog, LogError
+
+log = logging.getLogger("deepinspect")
+
+
+class Detector:
+    """A loaded model with its dense form; `detect` turns one frame into FrameDetections."""
+
+    def __init__(self, model_path: Path | str | None = None, cfg: DetectConfig | None = None):
+        self.cfg = cfg or DetectConfig()
+        torch.set_num_threads(self.cfg.threads)
+        self.model, self.info = load_model(model_path)
+        self.dense = DenseClassifier(self.model, self.info.input_size, precision=self.cfg.precision)
+        self.classes = tuple(self.info.classes)
+        self.thresholds = dict(self.cfg.thresholds or self.info.thresholds or {})
+
+    @property
+    def model_info(self) -> ModelInfo:
+        return self.info
+
+    def detect(self, image: np.ndarray, t_ns: int, focal_px: float, depth_m: np.ndarray | None = None,
+               camera: str = "cam0") -> FrameDetections:
+        """Windows covering `window_m` at each part's depth (planned standoff where depth is unknown)."""
+        import cv2
+
+        if image.ndim not in (2, 3):
+            raise ValueError(f"frame at t_ns={t_ns}: expected a gray or RGB image, got shape {image.shape}")
+        H, W = image.shape[:2]
+        depth = fill_depth(depth_m, (H, W), self.cfg.standoff_m)
+        net = self.dense.window_px
+        windows: list[Window] = []
+        for band in scale_bands(depth, focal_px, net, self.cfg):
+            size = (max(1, round(W * band.scale)), max(1, round(H * band.scale)))
+            interp = cv2.INTER_AREA if band.scale < 1.0 else cv2.INTER_LINEAR
+            scaled = cv2.resize(image, size, interpolation=interp)
+            probs, grid = self.dense.prob_map(to_tensor(scaled))
+            if probs.size == 0:
+                continue
+            sx, sy = size[0] / W, size[1] / H
+            for i, y0 in enumerate(grid.y0):
+                for j, x0 in enumerate(grid.x0):
+                    cx = min(W - 1, int((x0 + net / 2) / sx))
+                    cy = min(H - 1, int((y0 + net / 2) / sy))
+                    if not band.mask[cy, cx]:
+                        continue
+                    x, y = int(round(x0 / sx)), int(round(y0 / sy))
+                    w = min(W - x, int(round(net / sx)))
+                    h = min(H - y, int(round(net / sy)))
+                    windows.append(Window(x, y, w, h, [float(v) for v in probs[i, j]]))
+        med = float(np.median(depth))
+        win_px = int(round(focal_px * self.cfg.window_m / med))
+        stride_px = int(round(win_px * self.dense.stride_px / net))
+        return FrameDetections(int(t_ns), camera, win_px, stride_px, list(self.classes), windows)
+
+
+@dataclass
+class DetectSummary:
+    frames: int = 0
+    windows: int = 0
+    defect_windows: dict[str, int] = field(default_factory=dict)
+    depth_mode: str = ""
+    model: str = ""
+    skipped: list[str] = field(default_factory=list)
+    overlay: Path | None = None
+
+
+def detect_log(log_dir: Path | str, out: Path | str, model_path: Path | str | None = None,
+               cfg: DetectConfig | None = None, overlay: Path | str | None = None) -> DetectSummary:
+    """Detections of every `frame_step`-th frame of a log, written to `out` (JSON lines) as they come.
+
+    `overlay`: a folder (PNG sequence) or a .mp4/.avi file (video) of the frames with the decisions.
+    """
+    from deepinspect.overlay import OverlaySink
+
+    cfg = cfg or DetectConfig()
+    detector = Detector(model_path, cfg)
+    flight = FlightLog.open(log_dir)
+    if cfg.camera not in flight.camera_names:
+        raise LogError(flight.mav0 / cfg.camera, f"camera '{cfg.camera}' not in this log ({flight.camera_names})")
+    cam = flight.camera(cfg.camera)
+    stream = flight.images(cfg.camera)
+    mode, depth_of = depth_source(flight, cfg.depth, cfg.camera)
+    summary = DetectSummary(depth_mode=mode, model=detector.info.describe())
+    log.info("detect: %s, depth from %s", summary.model, mode)
+    sink = OverlaySink(overlay, detector.classes, detector.thresholds) if overlay else None
+    indices = range(0, len(stream), cfg.frame_step)
+    with DetectionsWriter(out) as writer, progress_bar() as bar:
+        task = bar.add_task("detect", total=len(indices), info="")
+        for i in indices:
+            t = int(stream.t_ns[i])
+            try:
+                image = stream.read(i)
+                depth = depth_of(t, image)
+            except LogError as exc:
+                summary.skipped.append(str(exc))
+                log.warning("%s", exc)
+                bar.advance(task)
+                continue
+            frame = detector.detect(image, t, cam.intrinsics[0], depth, cfg.camera)
+            writer.write(frame)
+            summary.frames += 1
+            summary.windows += len(frame.windows)
+            from deepinspect.metrics import decide
+
+            if frame.windows:
+                ids = decide(frame.probs(), detector.classes, detector.thresholds)
+                for c_id, c in enumerate(detector.classes[1:], start=1):
+                    summary.defect_windows[c] = summary.defect_windows.get(c, 0) + int((ids == c_id).sum())
+            if sink is not None:
+                sink.add(image, frame)
+            bar.advance(task)
+    if sink is not None:
+        summary.overlay = sink.close()
+    summary.skipped += [str(issue) for issue in flight.issues]
+    return summary

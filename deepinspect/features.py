@@ -1,0 +1,125 @@
+"""A disk cache of the frozen trunk's outputs, one file per (sample set, augmentation variant).
+
+The first `frozen_layers` weight layers of FVGG never change in training, so their output for a
+patch (and for each augmented variant of it) is computed once and the trained layers learn from the
+cached maps: a training iteration then costs the head only. Files are .npy memory maps filled in
+chunks with a progress marker, so an interrupted run resumes where it stopped.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import json
+import weakref
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from deepinspect.augment import make_variant
+from deepinspect.config import AugmentConfig
+from deepinspect.manifest import Sample
+from deepinspect.model import FVGG
+from deepinspect.progress import progress_bar
+
+
+_BF16_TRUNKS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def bf16_trunk(model: FVGG) -> torch.nn.Sequential:
+    """A bf16, channels-last copy of the frozen trunk (made once per model)."""
+    if model not in _BF16_TRUNKS:
+        seq = torch.nn.Sequential(copy.deepcopy(model.norm), *copy.deepcopy(model.vgg.features[: model.split_index]))
+        _BF16_TRUNKS[model] = seq.to(torch.bfloat16).to(memory_format=torch.channels_last).eval()
+    return _BF16_TRUNKS[model]
+
+
+def trunk_forward(model: FVGG, x: torch.Tensor, precision: str = "fp32") -> torch.Tensor:
+    """The frozen trunk on a batch of RGB [0, 1] patches, in fp32 or bf16 (channels-last, oneDNN)."""
+    with torch.no_grad():
+        if precision == "bf16":
+            x = x.to(memory_format=torch.channels_last).to(torch.bfloat16)
+            return bf16_trunk(model)(x).float().contiguous()
+        return model.trunk(x)
+
+
+class FeatureCache:
+    """Trunk outputs of `samples` under one model/augmentation setting, stored below `folder`."""
+
+    def __init__(self, folder: Path | str, model: FVGG, samples: list[Sample], *, input_size: int,
+                 augment: AugmentConfig, seed: int, precision: str = "bf16", dtype: str = "float16",
+                 tag: str = "set", batch: int = 64):
+        self.model = model
+        self.samples = samples
+        self.input_size = input_size
+        self.augment = augment
+        self.seed = seed
+        self.precision = precision
+        self.dtype = np.dtype(dtype)
+        self.batch = batch
+        ident = {
+            "samples": hashlib.sha256("\n".join(f"{s.path}|{s.label}" for s in samples).encode()).hexdigest(),
+            "init": getattr(model, "init_origin", "?"),
+            "trunk": _trunk_digest(model),
+            "input_size": input_size,
+            "augment": augment.model_dump(),
+            "seed": seed,
+            "precision": precision,
+            "dtype": dtype,
+        }
+        self.key = hashlib.sha256(json.dumps(ident, sort_keys=True).encode()).hexdigest()[:12]
+        self.folder = Path(folder) / f"{tag}-{self.key}"
+        self.folder.mkdir(parents=True, exist_ok=True)
+        (self.folder / "ident.json").write_text(json.dumps(ident, indent=1, sort_keys=True))
+        self._shape: tuple[int, ...] | None = None
+
+    @property
+    def feature_shape(self) -> tuple[int, ...]:
+        if self._shape is None:
+            with torch.no_grad():
+                f = self.model.trunk(torch.zeros(1, 3, self.input_size, self.input_size))
+            self._shape = tuple(f.shape[1:])
+        return self._shape
+
+    def _paths(self, variant: int) -> tuple[Path, Path]:
+        return self.folder / f"v{variant}.npy", self.folder / f"v{variant}.done"
+
+    def done(self, variant: int) -> int:
+        _, marker = self._paths(variant)
+        return int(marker.read_text()) if marker.is_file() else 0
+
+    def load(self, variant: int, description: str = "trunk features") -> np.ndarray:
+        """The (N, C, h, w) features of `variant`, computing what is missing first."""
+        path, marker = self._paths(variant)
+        n = len(self.samples)
+        shape = (n, *self.feature_shape)
+        start = self.done(variant)
+        if start >= n and path.is_file():
+            return np.load(path, mmap_mode="r")
+        mode = "r+" if path.is_file() and start > 0 else "w+"
+        arr = np.lib.format.open_memmap(path, mode=mode, dtype=self.dtype, shape=shape)
+        with progress_bar() as bar:
+            task = bar.add_task(f"{description} v{variant}", total=n, completed=start, info="")
+            for lo in range(start, n, self.batch):
+                hi = min(n, lo + self.batch)
+                x = np.stack([make_variant(self.samples[i].path, self.input_size, self.augment, self.seed, i, variant)
+                              for i in range(lo, hi)])
+                f = trunk_forward(self.model, torch.from_numpy(x).permute(0, 3, 1, 2), self.precision)
+                arr[lo:hi] = f.numpy().astype(self.dtype)
+                arr.flush()
+                marker.write_text(str(hi))
+                bar.update(task, completed=hi)
+        del arr
+        return np.load(path, mmap_mode="r")
+
+
+def _trunk_digest(model: FVGG) -> str:
+    h = hashlib.sha256()
+    for name, t in model.state_dict().items():
+        if name.startswith("vgg.features.") and int(name.split(".")[2]) < model.split_index:
+            h.update(name.encode())
+            h.update(t.detach().float().numpy().tobytes()[:4096])
+    h.update(str(model.split_index).encode())
+    h.update(model.norm.convention_name.encode())
+    return h.hexdigest()[:16]
