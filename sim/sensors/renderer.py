@@ -119,9 +119,6 @@ class StereoRenderer:
         self.timings.cast_s += t1 - t0
         self.timings.rays += len(t_hit)
         hit = prim >= 0
-        if hit.any():
-            faces_hit = np.bincount(np.take(self.world.tri_face, prim[hit]), minlength=len(self.world.faces))
-            self.world.ensure_baked(np.nonzero(faces_hit)[0])
         rad = np.empty(len(t_hit), dtype=np.float32)
         lab = np.empty(len(t_hit), dtype=np.uint8)
         jobs = []

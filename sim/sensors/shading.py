@@ -31,8 +31,15 @@ class SurfaceShader:
         self.bu = (-(org * e_u).sum(1)).astype(np.float32)
         self.bv = (-(org * e_v).sum(1)).astype(np.float32)
         self.inv_texel = inv.astype(np.float32)
-        self.period_u = atlas.period_texels.astype(np.float32)
-        self.period_v = atlas.period_texels_v.astype(np.float32)
+        period = np.where([world.looks[f.index].wrap for f in faces], atlas.tile_texels, 1 << 40)
+        self.period = period.astype(np.float32)
+        lv = np.arange(N_LEVELS)
+        self.side = (atlas.tile_texels[:, None] >> lv[None, :]).reshape(-1)  # tile side per (face, level)
+        self.max_x = ((atlas.tiles_u * atlas.tile_texels)[:, None] >> lv[None, :]).reshape(-1) - 1
+        self.max_y = ((atlas.tiles_v * atlas.tile_texels)[:, None] >> lv[None, :]).reshape(-1) - 1
+        self.first_tile = atlas.first_tile
+        self.tiles_u = atlas.tiles_u
+        self.base = atlas.base.reshape(-1)
         self.wrap = np.array([world.looks[f.index].wrap for f in faces])
         self.any_wrap_face = self.wrap.any()
         self.tri_face = world.tri_face.astype(np.int32)
@@ -45,10 +52,6 @@ class SurfaceShader:
         flip = ((n_tri * face_n).sum(1) < 0) & ~rebar  # bars are already oriented out of the bar
         n_tri[flip] *= -1
         self.tri_n = [np.ascontiguousarray(n_tri[:, i], dtype=np.float32) for i in range(3)]
-        self.off = atlas.offset.reshape(-1)
-        self.stride = atlas.stride.reshape(-1)
-        self.w = atlas.width.reshape(-1)
-        self.h = atlas.height.reshape(-1)
         self.level_scale = (0.5 ** np.arange(N_LEVELS)).astype(np.float32)
         self.separate_light = np.array([not world.looks[f.index].baked_light for f in faces])
         sky = world.config.lighting.sky_irradiance
@@ -76,8 +79,9 @@ class SurfaceShader:
         wrap = take(self.wrap, face) if self.any_wrap_face else None
         tu_plane, tv_plane = tu, tv
         if wrap is not None and wrap.any():
-            tu = np.where(wrap, np.mod(tu, take(self.period_u, face)), tu)
-            tv = np.where(wrap, np.mod(tv, take(self.period_v, face)), tv)
+            per = take(self.period, face)
+            tu = np.where(wrap, np.mod(tu, per), tu)
+            tv = np.where(wrap, np.mod(tv, per), tv)
         # Footprint in level-0 texels: ray spread over the surface, stretched at grazing incidence.
         foot = t * pixel_angle_rad * take(self.inv_texel, face) / np.sqrt(np.maximum(cos, np.float32(0.05)))
         level = np.clip(np.rint(np.log2(np.maximum(foot, np.float32(1e-6)))), 0, N_LEVELS - 1).astype(np.int64)
@@ -89,22 +93,28 @@ class SurfaceShader:
         y0f = np.floor(y)
         fx = x - x0f
         fy = y - y0f
-        w, h = take(self.w, k), take(self.h, k)
+        side = take(self.side, k)
         x0 = x0f.astype(np.int64)
         y0 = y0f.astype(np.int64)
-        # Before the first texel centre: wrapped faces take the last column, the others clamp.
+        # Before the first texel centre: wrapped faces take the last column (the tile is the period),
+        # the others clamp; past the last texel, clamp.
         if wrap is not None:
-            x0 = np.where(x0 < 0, np.where(wrap, x0 + w, 0), np.minimum(x0, w - 1))
-            y0 = np.where(y0 < 0, np.where(wrap, y0 + h, 0), np.minimum(y0, h - 1))
-        else:
-            x0 = np.clip(x0, 0, w - 1)
-            y0 = np.clip(y0, 0, h - 1)
-        stride = take(self.stride, k)
-        idx = take(self.off, k) + y0 * stride + x0
+            x0 = np.where(x0 < 0, np.where(wrap, x0 + side, 0), x0)
+            y0 = np.where(y0 < 0, np.where(wrap, y0 + side, 0), y0)
+        x0 = np.clip(x0, 0, take(self.max_x, k))
+        y0 = np.clip(y0, 0, take(self.max_y, k))
+        tx = x0 // side
+        ty = y0 // side
+        tile = take(self.first_tile, face) + ty * take(self.tiles_u, face) + tx
+        todo = ~take(self.world.atlas.baked, tile)
+        if todo.any():
+            self.world.ensure_baked(tile[todo])
+        n1 = side + 1
+        idx = take(self.base, tile * N_LEVELS + level) + (y0 - ty * side) * n1 + (x0 - tx * side)
         data = self.world.atlas.data
         c00 = take(data, idx)
         c01 = take(data, idx + 1)
-        idx += stride
+        idx += n1
         c10 = take(data, idx)
         c11 = take(data, idx + 1)
         r00 = (c00 >> 2).astype(np.float32)

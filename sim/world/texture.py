@@ -7,7 +7,7 @@ class (0 none, 1 crack, 2 spalling) in 2 bits of one uint16. Cracks are baked
 by area coverage: a texel is darkened by the fraction of it the crack covers,
 and box-filtered mip levels carry that fraction on, so a crack thinner than a
 pixel still darkens the pixel by the share of it that the crack covers.
-Faces are baked the first time a ray hits them.
+Tiles of a face are baked the first time a ray hits them.
 """
 
 from __future__ import annotations
@@ -28,8 +28,9 @@ _RAD_CODES = (1 << 14) - 1
 RAD_PER_CODE = RADIANCE_MAX / _RAD_CODES
 LABEL_MASK = 3
 N_LEVELS = 7
-_CHUNK_ROWS = 512  # level-0 rows baked at once (a multiple of 2**(N_LEVELS-1))
 _ALIGN = 1 << (N_LEVELS - 1)
+TILE_TEXELS = 512  # side of the baking unit of unique faces (1 m at 2 mm texels)
+TILE_MARGIN = _ALIGN  # extra level-0 texels baked past a tile's edge (its guard column and row at every level)
 
 
 @dataclass
@@ -243,82 +244,76 @@ def tile_albedo(material: str, seed: int, us: np.ndarray, vs: np.ndarray, tile_m
 
 # ------------------------------------------------------------------ atlas
 class TextureAtlas:
-    """Packed texels of all faces and mip levels in one flat uint16 array, baked on first use.
+    """Packed texels of all faces in tiles with mip levels, in one flat uint16 array, baked on first use.
 
-    Level l of face f is stored with one extra column and row (clamped or wrapped copies),
-    so bilinear lookups never step outside it: texel (r, c) is at
-    `offset[f, l] + r * stride[f, l] + c`.
+    A unique (concrete) face is cut into square tiles of `TILE_TEXELS`; a wrapped face is one tile (its
+    repeat period). Level l of a tile holds (n_l + 1)^2 texels, n_l = tile side >> l: one extra column
+    and row evaluated past the tile's edge, so bilinear lookups stay inside the tile. Texel (r, c) of
+    level l of tile k is at `base[k, l] + r * (n_l + 1) + c`.
     """
 
     def __init__(self, faces: list[Face], looks: list[FaceLook]):
         self.faces, self.looks = faces, looks
         nf = len(faces)
-        self.offset = np.zeros((nf, N_LEVELS), dtype=np.int64)
-        self.stride = np.zeros((nf, N_LEVELS), dtype=np.int64)
-        self.width = np.zeros((nf, N_LEVELS), dtype=np.int64)
-        self.height = np.zeros((nf, N_LEVELS), dtype=np.int64)
+        self.tile_texels = np.zeros(nf, dtype=np.int64)
+        self.tiles_u = np.zeros(nf, dtype=np.int64)
+        self.tiles_v = np.zeros(nf, dtype=np.int64)
+        self.first_tile = np.zeros(nf, dtype=np.int64)
+        tile_face, tile_uv, bases = [], [], []
         total = 0
         for f, look in zip(faces, looks, strict=True):
-            w0, h0 = self._base_size(f, look)
-            for lvl in range(N_LEVELS):
-                w, h = w0 >> lvl, h0 >> lvl
-                self.offset[f.index, lvl] = total
-                self.width[f.index, lvl], self.height[f.index, lvl] = w, h
-                self.stride[f.index, lvl] = w + 1
-                total += (w + 1) * (h + 1)
-        self.data = np.zeros(total, dtype=np.uint16)  # pages are only committed once a face is baked
+            if look.wrap:
+                n = round(look.tile_m / look.texel_m)
+                side, nu, nv = n, 1, 1
+            else:
+                side = TILE_TEXELS
+                nu = max(1, int(np.ceil(f.size_u_m / look.texel_m / side)))
+                nv = max(1, int(np.ceil(f.size_v_m / look.texel_m / side)))
+            self.tile_texels[f.index], self.tiles_u[f.index], self.tiles_v[f.index] = side, nu, nv
+            self.first_tile[f.index] = len(tile_face)
+            for tv in range(nv):
+                for tu in range(nu):
+                    tile_face.append(f.index)
+                    tile_uv.append((tu, tv))
+                    b = []
+                    for lvl in range(N_LEVELS):
+                        b.append(total)
+                        total += ((side >> lvl) + 1) ** 2
+                    bases.append(b)
+        self.tile_face = np.asarray(tile_face, dtype=np.int64)
+        self.tile_uv = np.asarray(tile_uv, dtype=np.int64).reshape(-1, 2)
+        self.base = np.asarray(bases, dtype=np.int64).reshape(-1, N_LEVELS)
+        self.data = np.zeros(total, dtype=np.uint16)  # pages are only committed once a tile is baked
+        self.baked = np.zeros(len(tile_face), dtype=bool)
         self.inv_texel = np.array([1.0 / lk.texel_m for lk in looks])
-        self.period_texels = np.array(
-            [self.width[f.index, 0] if lk.wrap else 1 << 40 for f, lk in zip(faces, looks, strict=True)],
-            dtype=np.float64)
-        self.period_texels_v = np.array(
-            [self.height[f.index, 0] if lk.wrap else 1 << 40 for f, lk in zip(faces, looks, strict=True)],
-            dtype=np.float64)
-        self.baked = np.zeros(nf, dtype=bool)
-        self._lock = threading.Lock()
-
-    @staticmethod
-    def _base_size(face: Face, look: FaceLook) -> tuple[int, int]:
-        if look.wrap:
-            n = round(look.tile_m / look.texel_m)
-            return n, n
-        w = int(np.ceil(face.size_u_m / look.texel_m / _ALIGN)) * _ALIGN
-        h = int(np.ceil(face.size_v_m / look.texel_m / _ALIGN)) * _ALIGN
-        return max(w, _ALIGN), max(h, _ALIGN)
 
     @property
     def committed_bytes(self) -> int:
-        f = np.nonzero(self.baked)[0]
-        return int(sum((self.stride[i] * (self.height[i] + 1)).sum() for i in f) * 2)
+        side = self.tile_texels[self.tile_face[self.baked]]
+        return int(sum(((side >> lvl) + 1) ** 2 for lvl in range(N_LEVELS)).sum() * 2) if len(side) else 0
 
-    def store_chunk(self, face: int, row0: int, radiance: np.ndarray, labels: np.ndarray) -> None:
-        """Pack level-0 rows [row0, row0 + n) and their mip levels into the atlas."""
-        rad = radiance
-        lab = labels.astype(np.uint16)
+    def tile_region(self, tile: int) -> tuple[int, int, int]:
+        """(face, first level-0 column, first level-0 row) of a tile."""
+        f = int(self.tile_face[tile])
+        side = int(self.tile_texels[f])
+        return f, int(self.tile_uv[tile, 0]) * side, int(self.tile_uv[tile, 1]) * side
+
+    def store_tile(self, tile: int, radiance: np.ndarray, labels: np.ndarray) -> None:
+        """Pack a tile's level-0 block (side + margin texels square) and its mip levels."""
+        f = int(self.tile_face[tile])
+        side = int(self.tile_texels[f])
+        rad, lab = radiance, labels.astype(np.uint16)
         for lvl in range(N_LEVELS):
             if lvl:
                 h, w = rad.shape[0] // 2, rad.shape[1] // 2
                 rad = rad[: 2 * h, : 2 * w].reshape(h, 2, w, 2).mean(axis=(1, 3))
                 lab = lab[: 2 * h, : 2 * w].reshape(h, 2, w, 2).max(axis=(1, 3))
-            r0 = row0 >> lvl
-            w_l = self.width[face, lvl]
-            code = (np.clip(np.round(rad / RAD_PER_CODE), 0, _RAD_CODES).astype(np.uint16) << 2) | lab
-            view = self._level_view(face, lvl)
-            view[r0:r0 + code.shape[0], :w_l] = code[:, :w_l]
-
-    def _level_view(self, face: int, lvl: int) -> np.ndarray:
-        o, s, h = self.offset[face, lvl], self.stride[face, lvl], self.height[face, lvl]
-        return self.data[o:o + s * (h + 1)].reshape(h + 1, s)
-
-    def finish_face(self, face: int) -> None:
-        """Fill the guard column and row of every level (wrapped or clamped)."""
-        wrap = self.looks[face].wrap
-        for lvl in range(N_LEVELS):
-            v = self._level_view(face, lvl)
-            w, h = self.width[face, lvl], self.height[face, lvl]
-            v[:h, w] = v[:h, 0] if wrap else v[:h, w - 1]
-            v[h, :] = v[0, :] if wrap else v[h - 1, :]
-        self.baked[face] = True
+            n = (side >> lvl) + 1
+            code = (np.clip(np.round(rad[:n, :n] / RAD_PER_CODE), 0, _RAD_CODES).astype(np.uint16) << 2) \
+                | lab[:n, :n]
+            b = int(self.base[tile, lvl])
+            self.data[b:b + n * n] = code.ravel()
+        self.baked[tile] = True
 
 
 @dataclass

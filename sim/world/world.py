@@ -30,7 +30,7 @@ from sim.world.layout import GROUND_Z_M, Element, Face, box_faces, bridge_elemen
 from sim.world.mesh import MeshPart, face_mesh, flat_mesh, ground_mesh, rebar_mesh
 from sim.world.texture import (
     _ALIGN,
-    _CHUNK_ROWS,
+    TILE_MARGIN,
     FaceLook,
     Lightmap,
     TextureAtlas,
@@ -93,7 +93,7 @@ class BridgeWorld:
         self._build_mesh()
         self.atlas = TextureAtlas(self.faces, self.looks)
         self.lightmaps: dict[int, Lightmap] = {}
-        self._bake_lock = threading.Lock()
+        self._bake_lock = threading.RLock()
 
     # ------------------------------------------------------------ building
     def _add_ground_and_water(self) -> None:
@@ -452,6 +452,12 @@ class BridgeWorld:
         f = self.faces[face_index]
         if f.host_face >= 0:
             return self.lightmap(f.host_face)
+        with self._bake_lock:
+            if face_index not in self.lightmaps:
+                self.lightmaps[face_index] = self._compute_lightmap(f)
+        return self.lightmaps[face_index]
+
+    def _compute_lightmap(self, f: Face) -> Lightmap:
         tex, light = self.config.texture, self.config.lighting
         texel = tex.ground_lightmap_texel_m if f.material in ("ground", "water") else tex.lightmap_texel_m
         nu = max(2, int(np.ceil(f.size_u_m / texel)))
@@ -478,9 +484,7 @@ class BridgeWorld:
         sky = (~np.isfinite(t)).reshape(len(p), len(up)).sum(1).astype(np.float32) / len(dirs)
         bounce = light.ground_albedo * (light.sun_irradiance * np.sin(light.sun_elevation_rad) + light.sky_irradiance)
         diffuse = light.sky_irradiance * sky + 0.6 * bounce * (1.0 - sky)
-        lm = Lightmap(texel, vis.reshape(nv, nu), diffuse.reshape(nv, nu).astype(np.float32), cos_sun)
-        self.lightmaps[face_index] = lm
-        return lm
+        return Lightmap(texel, vis.reshape(nv, nu), diffuse.reshape(nv, nu).astype(np.float32), cos_sun)
 
     def _ground_z(self, x: np.ndarray) -> np.ndarray:
         if self.channel_x_m is None:
@@ -491,63 +495,62 @@ class BridgeWorld:
         return np.interp(x, xb, [0.0, -b.channel_depth_m, -b.channel_depth_m, 0.0])
 
     # --------------------------------------------------------------- baking
-    def ensure_baked(self, face_ids: np.ndarray) -> None:
-        """Bake the textures of these faces if not done yet (thread-safe)."""
-        todo = [int(f) for f in np.unique(face_ids) if f >= 0 and not self.atlas.baked[f]]
+    def ensure_baked(self, tiles: np.ndarray) -> None:
+        """Bake these texture tiles if not done yet (thread-safe)."""
+        todo = [int(t) for t in np.unique(tiles) if not self.atlas.baked[t]]
         if not todo:
             return
         with self._bake_lock:
-            for f in todo:
-                if not self.atlas.baked[f]:
-                    self._bake_face(f)
+            for t in todo:
+                if not self.atlas.baked[t]:
+                    self._bake_tile(t)
 
     def bake_all(self, progress=None) -> None:
-        for f in range(len(self.faces)):
-            if not self.atlas.baked[f]:
-                self._bake_face(f)
+        """Bake every tile (e.g. before a benchmark); `progress(done, total)` is called per tile."""
+        n = len(self.atlas.baked)
+        for t in range(n):
+            if not self.atlas.baked[t]:
+                self._bake_tile(t)
             if progress is not None:
-                progress(f + 1, len(self.faces))
+                progress(t + 1, n)
 
-    def _bake_face(self, fi: int) -> None:
+    def _bake_tile(self, tile: int) -> None:
+        fi, col0, row0 = self.atlas.tile_region(tile)
         f, look = self.faces[fi], self.looks[fi]
         tex, light = self.config.texture, self.config.lighting
-        w0, h0 = int(self.atlas.width[fi, 0]), int(self.atlas.height[fi, 0])
+        n = int(self.atlas.tile_texels[fi]) + TILE_MARGIN
         t = look.texel_m
-        us = (np.arange(w0) + 0.5) * t
-        lm = None if look.wrap else self.lightmap(fi)
-        for row0 in range(0, h0, _CHUNK_ROWS):
-            vs = (np.arange(row0, min(row0 + _CHUNK_ROWS, h0)) + 0.5) * t
-            labels = np.zeros((len(vs), len(us)), dtype=np.uint8)
-            if look.wrap:
-                rad = tile_albedo(look.material, look.seed, us, vs, look.tile_m)
-                if look.material == "rebar":
-                    labels[:] = 2
-                self.atlas.store_chunk(fi, row0, rad, labels)
-                continue
-            alb = concrete_albedo(look, f, us, vs, tex)
-            apply_distractors(alb, look, us, vs, tex)
-            sun_vis, diffuse = lm.upsample(us, vs)
-            rad = alb * (light.sun_irradiance * lm.cos_sun * sun_vis + diffuse)
-            cov = crack_coverage(look.cracks, us, vs, t)
-            rad *= 1.0 - cov * (1.0 - tex.crack_interior_albedo_ratio)
-            labels[cov > 0] = 1
-            for s in look.spalls:
-                u0, v0, u1, v1 = s.bbox(pad_m=t)
-                iu = np.nonzero((us >= u0) & (us <= u1))[0]
-                iv = np.nonzero((vs >= v0) & (vs <= v1))[0]
-                if not len(iu) or not len(iv):
-                    continue
-                bu, bv = slice(iu[0], iu[-1] + 1), slice(iv[0], iv[-1] + 1)
-                res = spall_appearance(s, f, us[bu], vs[bv], look, light, sun_vis[bv, bu], diffuse[bv, bu], tex)
-                if res is None:
-                    continue
-                inside, srad, _ = res
-                rad[bv, bu][inside] = srad[inside]
-                labels[bv, bu][inside] = 2
-            self.atlas.store_chunk(fi, row0, rad, labels)
-        self.atlas.finish_face(fi)
+        us = (col0 + np.arange(n) + 0.5) * t
+        vs = (row0 + np.arange(n) + 0.5) * t
+        labels = np.zeros((n, n), dtype=np.uint8)
         if look.wrap:
-            self.lightmap(fi) if f.material != "rebar" else self.lightmap(f.host_face)
+            rad = tile_albedo(look.material, look.seed, us, vs, look.tile_m)
+            if look.material == "rebar":
+                labels[:] = 2
+            self.atlas.store_tile(tile, rad, labels)
+            return
+        lm = self.lightmap(fi)
+        alb = concrete_albedo(look, f, us, vs, tex)
+        apply_distractors(alb, look, us, vs, tex)
+        sun_vis, diffuse = lm.upsample(us, vs)
+        rad = alb * (light.sun_irradiance * lm.cos_sun * sun_vis + diffuse)
+        cov = crack_coverage(look.cracks, us, vs, t)
+        rad *= 1.0 - cov * (1.0 - tex.crack_interior_albedo_ratio)
+        labels[cov > 0] = 1
+        for s in look.spalls:
+            u0, v0, u1, v1 = s.bbox(pad_m=t)
+            iu = np.nonzero((us >= u0) & (us <= u1))[0]
+            iv = np.nonzero((vs >= v0) & (vs <= v1))[0]
+            if not len(iu) or not len(iv):
+                continue
+            bu, bv = slice(iu[0], iu[-1] + 1), slice(iv[0], iv[-1] + 1)
+            res = spall_appearance(s, f, us[bu], vs[bv], look, light, sun_vis[bv, bu], diffuse[bv, bu], tex)
+            if res is None:
+                continue
+            inside, srad, _ = res
+            rad[bv, bu][inside] = srad[inside]
+            labels[bv, bu][inside] = 2
+        self.atlas.store_tile(tile, rad, labels)
 
     # ---------------------------------------------------------- descriptions
     def defects_truth(self) -> DefectsTruth:

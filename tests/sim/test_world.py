@@ -1,0 +1,135 @@
+"""The simulated bridge world: geometry, structure export, defects and their ground truth, sky visibility."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import yaml
+
+from sim.world import BridgeWorld, WorldConfig
+
+
+@pytest.fixture(scope="module")
+def world() -> BridgeWorld:
+    return BridgeWorld()
+
+
+def _ccw(poly) -> bool:
+    p = np.asarray(poly)
+    return float(np.dot(p[:, 0], np.roll(p[:, 1], -1)) - np.dot(p[:, 1], np.roll(p[:, 0], -1))) > 0
+
+
+def test_default_bridge_has_every_element_kind(world):
+    kinds = [e.kind for e in world.elements]
+    assert kinds.count("pier") >= 2 and kinds.count("pier_cap") == kinds.count("pier")
+    assert kinds.count("abutment") == 2 and kinds.count("deck") == 1 and kinds.count("girder") >= 2
+    deck = world.element("deck")
+    assert 20.0 <= deck.x1 - deck.x0 <= 24.0 and 6.0 <= deck.z0 <= 7.0
+    assert world.channel_x_m is not None  # water under the middle span
+    assert any(f.material == "water" for f in world.faces)
+
+
+def test_structure_export_matches_the_planner_format(world, tmp_path):
+    path = world.write_structure_yaml(tmp_path / "structure.yaml")
+    s = yaml.safe_load(path.read_text())
+    assert s["name"] == "default-bridge"
+    assert s["anchor"] == {"lat_deg": 40.8194, "lon_deg": -73.9499, "alt_m": 20.0}
+    assert s["ground_z_m"] == 0.0 and s["water"]["z_m"] < 0 and _ccw(s["water"]["footprint"])
+    names = set()
+    for el in s["elements"]:
+        assert set(el) == {"name", "kind", "footprint", "base_z_m", "top_z_m", "inspect"}
+        assert el["kind"] in {"pier", "pier_cap", "deck", "girder", "abutment"}
+        assert el["top_z_m"] > el["base_z_m"] and _ccw(el["footprint"]) and len(el["footprint"]) >= 3
+        names.add(el["name"])
+    assert len(names) == len(s["elements"])
+    # Piers stand on the ground, caps on piers, girders under the deck.
+    by = {e["name"]: e for e in s["elements"]}
+    assert by["pier1"]["base_z_m"] == 0.0 and by["pier1"]["top_z_m"] == pytest.approx(by["pier1_cap"]["base_z_m"])
+    assert by["girder1"]["top_z_m"] == pytest.approx(by["deck"]["base_z_m"])
+
+
+def test_world_yaml_round_trip_rebuilds_the_same_world(world, tmp_path):
+    path = world.to_yaml(tmp_path / "world.yaml")
+    again = BridgeWorld.from_yaml(path)
+    assert again.config == world.config
+    a, b = world.defects_truth(), again.defects_truth()
+    assert [d.id for d in a.defects] == [d.id for d in b.defects]
+    np.testing.assert_allclose(a.defects[0].centroid_world, b.defects[0].centroid_world)
+    cfg = tmp_path / "cfg.yaml"
+    world.config.to_yaml(cfg)
+    assert WorldConfig.from_yaml(cfg) == world.config
+
+
+def test_bad_world_yaml_names_the_file(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("bridge: {length_m: -3}\n")
+    with pytest.raises(ValueError, match="bad.yaml"):
+        WorldConfig.from_yaml(bad)
+    bad.write_text("bridge: [unclosed\n")
+    with pytest.raises(ValueError, match="not valid YAML"):
+        WorldConfig.from_yaml(bad)
+
+
+def test_seeds_vary_the_world_and_repeat_exactly():
+    c1, c2 = WorldConfig.for_seed(1), WorldConfig.for_seed(2)
+    assert c1.bridge.length_m != c2.bridge.length_m
+    assert 20.0 <= c1.bridge.length_m <= 24.0 and 6.0 <= c1.bridge.deck_underside_z_m <= 7.0
+    w1, w1b = BridgeWorld(c1), BridgeWorld(WorldConfig.for_seed(1))
+    t1, t1b = w1.defects_truth(), w1b.defects_truth()
+    assert [d.centroid_world for d in t1.defects] == [d.centroid_world for d in t1b.defects]
+    assert WorldConfig.for_seed(0) == WorldConfig()
+
+
+def test_defect_ground_truth_is_complete_and_in_range(world):
+    truth = world.defects_truth()
+    d_cfg = world.config.defects
+    cracks, spalls = truth.of_kind("crack"), truth.of_kind("spalling")
+    assert len(cracks) == d_cfg.n_cracks + d_cfg.n_fine_cracks
+    assert len(spalls) == d_cfg.n_spalls + d_cfg.n_small_spalls
+    for c in cracks:
+        assert 0.0002 * 0.99 <= c.max_width_m <= 0.005 * 1.01
+        assert c.length_m > 0.1 and c.area_m2 == pytest.approx(c.length_m * c.mean_width_m, rel=1e-6)
+        assert all(len(p) == len(w) for p, w in zip(c.polylines_world, c.widths_m, strict=True))
+    for s in spalls:
+        assert 0.028 <= s.extent_m <= 0.62 and 0.003 <= s.max_depth_m <= 0.061
+        assert 0 < s.volume_m3 < s.area_m2 * s.max_depth_m
+        assert s.mean_depth_m == pytest.approx(s.volume_m3 / s.area_m2)
+        assert len(s.outline_world) >= 32
+        # The outline lies on the element's surface plane.
+        pts = np.asarray(s.outline_world)
+        dist = (pts - np.asarray(s.centroid_world)) @ np.asarray(s.normal_world)
+        assert np.abs(dist).max() < 1e-6
+    # A mix the detector can be tested on: visible ones and some below the limit at 1.5 m standoff.
+    assert sum(c.max_width_m >= 0.001 for c in cracks) >= 10 and sum(c.max_width_m < 0.001 for c in cracks) >= 3
+    assert sum(s.extent_m >= 0.05 for s in spalls) >= 8 and sum(s.extent_m < 0.05 for s in spalls) >= 2
+    assert any(s.rebar_exposed for s in spalls)
+    assert len({d.element for d in truth.defects}) >= 5
+    kinds = {d.kind for d in truth.distractors}
+    assert {"formwork_joint", "tie_hole", "stain", "efflorescence", "marking"} <= kinds
+
+
+def test_spalls_are_real_depressions_in_the_mesh(world):
+    """A ray along the inward normal through a spall goes deeper than the surface by the spall's depth."""
+    for s in world.spalls[:6]:
+        f = world.faces[s.face]
+        g = world._spall_geometry[s.id]
+        iv, iu = np.unravel_index(np.argmax(g["depth"]), g["depth"].shape)
+        u, v = g["us"][iu], g["vs"][iv]
+        origin = f.to_world(np.array([u]), np.array([v]))[0] + 1.0 * f.normal
+        t, _ = world.cast(origin[None], -f.normal[None])
+        if s.rebar:  # a bar may sit above the deepest point
+            assert t[0] >= 1.0 - 1e-4
+            continue
+        assert t[0] - 1.0 == pytest.approx(g["depth"][iv, iu], abs=2e-4)
+    truth = {d.id: d for d in world.defects_truth().defects}
+    assert truth[world.spalls[0].id].max_depth_m == pytest.approx(world._spall_geometry[world.spalls[0].id]["depth"].max())
+
+
+def test_sky_visibility_drops_under_the_deck(world):
+    deck = world.element("deck")
+    open_field = world.sky_visibility(np.array([0.0, 0.0, 2.0]))
+    under = world.sky_visibility(np.array([(deck.x0 + deck.x1) / 2 + 1.0, (deck.y0 + deck.y1) / 2, 3.0]))
+    assert open_field > 0.8 and under < 0.4 and under < open_field
+    assert world.sky_visibility(np.array([(deck.x0 + deck.x1) / 2, (deck.y0 + deck.y1) / 2, deck.z0 + 0.1])) == 0.0
+    with pytest.raises(ValueError, match="not finite"):
+        world.sky_visibility(np.array([np.nan, 0.0, 1.0]))
