@@ -1,0 +1,169 @@
+"""Per-image defect evidence for the map vote, on the original (distorted) left image grid:
+class probabilities per pixel (NaN where no window covers it) and a fine crack-pixel mask.
+
+`DetectionEvidence` reads the classifier's windows (detections.jsonl); `OracleEvidence` (test and
+benchmark mode only) makes the same evidence from a simulated log's ground-truth label images, so
+registration and measurement can be evaluated apart from the classifier.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Protocol
+
+import cv2
+import numpy as np
+
+from flightlog import CLASS_ID, DEFECT_CLASSES, FlightLog, LogError
+
+CRACK = CLASS_ID["crack"]
+SPALLING = CLASS_ID["spalling"]
+
+
+@dataclass
+class ImageEvidence:
+    probs: np.ndarray  # (H, W, C) float32 in DEFECT_CLASSES order, NaN where nothing was classified
+    crack_mask: np.ndarray  # (H, W) bool, pixels on a crack
+    boxes: np.ndarray  # (K, 4) x, y, w, h of windows decided as a defect (for the review)
+    box_class: np.ndarray  # (K,) class id of each box
+
+
+class EvidenceSource(Protocol):
+    name: str
+
+    def evidence(self, t_ns: int, image: np.ndarray) -> ImageEvidence | None: ...
+
+
+def crack_pixels(image: np.ndarray, region: np.ndarray, block_px: int, k_sigma: float) -> np.ndarray:
+    """Thin dark lines inside `region` (bool): morphological black-hat above median + k robust sigma."""
+    if not region.any():
+        return np.zeros_like(region)
+    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (block_px, block_px))
+    blur = cv2.GaussianBlur(image, (3, 3), 0)
+    bh = cv2.morphologyEx(blur, cv2.MORPH_BLACKHAT, k).astype(np.float32)
+    vals = bh[region]
+    med = float(np.median(vals))
+    sigma = 1.4826 * float(np.median(np.abs(vals - med))) + 1e-3
+    mask = (bh > med + k_sigma * sigma) & region
+    n, lab, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    keep = np.zeros(n, bool)
+    if n > 1:
+        # a crack is elongated: its bounding box is long compared with its pixel count's square root
+        long_side = np.maximum(stats[1:, cv2.CC_STAT_WIDTH], stats[1:, cv2.CC_STAT_HEIGHT])
+        keep[1:] = (stats[1:, cv2.CC_STAT_AREA] >= 6) & (
+            long_side >= 2.5 * np.sqrt(stats[1:, cv2.CC_STAT_AREA])
+        )
+    return keep[lab]
+
+
+class DetectionEvidence:
+    """Evidence from deepinspect's detections (docs/interfaces.md): each pixel takes the mean class
+    probabilities of the windows covering it."""
+
+    name = "detections"
+
+    def __init__(
+        self,
+        path: Path | str,
+        camera: str = "cam0",
+        thresholds: dict[str, float] | None = None,
+        crack_block_px: int = 15,
+        crack_k_sigma: float = 3.0,
+        tolerance_ns: int = 1_000_000,
+    ):
+        from deepinspect.detections import read_detections
+
+        self.path = Path(path)
+        frames = [f for f in read_detections(self.path) if f.camera == camera]
+        if not frames:
+            raise LogError(self.path, f"no detections for camera '{camera}'")
+        self.frames = sorted(frames, key=lambda f: f.t_ns)
+        self.t_ns = np.array([f.t_ns for f in self.frames], dtype=np.int64)
+        self.thresholds = thresholds or {"crack": 0.5, "spalling": 0.5}
+        self.crack_block_px, self.crack_k_sigma = crack_block_px, crack_k_sigma
+        self.tolerance_ns = tolerance_ns
+        for f in self.frames:
+            missing = set(DEFECT_CLASSES) - set(f.classes)
+            if missing:
+                raise LogError(self.path, f"frame t_ns={f.t_ns}: classes {sorted(missing)} missing")
+
+    def __len__(self) -> int:
+        return len(self.frames)
+
+    def frame(self, t_ns: int):
+        i = int(np.searchsorted(self.t_ns, t_ns))
+        best = None
+        for j in (i - 1, i):
+            if 0 <= j < len(self.t_ns) and abs(int(self.t_ns[j]) - t_ns) <= self.tolerance_ns:
+                best = (
+                    j
+                    if best is None or abs(int(self.t_ns[j]) - t_ns) < abs(int(self.t_ns[best]) - t_ns)
+                    else best
+                )
+        return None if best is None else self.frames[best]
+
+    def evidence(self, t_ns: int, image: np.ndarray) -> ImageEvidence | None:
+        fr = self.frame(t_ns)
+        if fr is None:
+            return None
+        H, W = image.shape[:2]
+        order = [fr.classes.index(c) for c in DEFECT_CLASSES]
+        acc = np.zeros((H, W, len(DEFECT_CLASSES)), np.float32)
+        n = np.zeros((H, W), np.float32)
+        boxes, box_cls = [], []
+        crack_region = np.zeros((H, W), bool)
+        for w in fr.windows:
+            x0, y0, x1, y1 = max(w.x, 0), max(w.y, 0), min(w.x + w.w, W), min(w.y + w.h, H)
+            if x1 <= x0 or y1 <= y0:
+                continue
+            p = np.asarray(w.p, np.float32)[order]
+            acc[y0:y1, x0:x1] += p
+            n[y0:y1, x0:x1] += 1
+            cls = int(np.argmax(p))
+            name = DEFECT_CLASSES[cls]
+            if cls != 0 and p[cls] >= self.thresholds.get(name, 0.5):
+                boxes.append((w.x, w.y, w.w, w.h))
+                box_cls.append(cls)
+                if cls == CRACK:
+                    crack_region[y0:y1, x0:x1] = True
+        with np.errstate(invalid="ignore", divide="ignore"):
+            probs = acc / n[..., None]
+        mask = crack_pixels(image, crack_region, self.crack_block_px, self.crack_k_sigma)
+        return ImageEvidence(
+            probs, mask, np.asarray(boxes, np.int64).reshape(-1, 4), np.asarray(box_cls, np.int64)
+        )
+
+
+class OracleEvidence:
+    """Ground-truth label images as evidence (simulated logs; a test and benchmark mode)."""
+
+    name = "oracle"
+
+    def __init__(self, flight: FlightLog, camera: str = "cam0"):
+        if flight.label_stream(camera) is None:
+            raise LogError(
+                flight.mav0 / ("label" + camera.removeprefix("cam")),
+                "oracle evidence needs ground-truth label images (simulated logs only)",
+            )
+        self.log, self.camera = flight, camera
+
+    def evidence(self, t_ns: int, image: np.ndarray) -> ImageEvidence | None:
+        labels = self.log.read_labels(self.camera, t_ns)
+        if labels is None:
+            return None
+        if labels.shape != image.shape[:2]:
+            raise LogError(
+                self.log.mav0, f"label image at t_ns={t_ns} is {labels.shape}, image {image.shape}"
+            )
+        lab = np.clip(labels.astype(np.int64), 0, len(DEFECT_CLASSES) - 1)
+        probs = np.eye(len(DEFECT_CLASSES), dtype=np.float32)[lab]
+        boxes, cls = [], []
+        for c in (CRACK, SPALLING):
+            _, _, stats, _ = cv2.connectedComponentsWithStats((lab == c).astype(np.uint8), connectivity=8)
+            for s in stats[1:]:
+                boxes.append(s[:4])
+                cls.append(c)
+        return ImageEvidence(
+            probs, lab == CRACK, np.asarray(boxes, np.int64).reshape(-1, 4), np.asarray(cls, np.int64)
+        )

@@ -1,0 +1,235 @@
+"""Measurements of one defect region on the surface map.
+
+- Surface: a RANSAC plane (open3d `segment_plane`) through the cells of a ring around the region.
+- Spalling: extent from the cells below that plane (or the voted cells), opening area (cell areas
+  projected on the plane), max and mean depth below the plane, volume = sum(depth x projected area).
+- Crack: length of the skeleton of its cells on the plane; width from the image: twice the distance
+  transform along the skeleton of the crack pixels, minus one pixel (pixel centres), times the GSD
+  of that view (range / focal length), the median over the best views.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+from scipy.spatial import ConvexHull, cKDTree
+
+from flightlog import CLASS_ID, CameraCalibration, import_open3d
+from registration.config import MeasureConfig
+from registration.fusion import SurfaceMap
+from registration.raster import PlaneFrame, outline, pruned_length_px, rasterize, smooth_mask, thin
+from registration.regions import Region, cluster_cells
+from registration.vote import ViewRecord
+
+CRACK, SPALLING = CLASS_ID["crack"], CLASS_ID["spalling"]
+
+
+@dataclass
+class DefectMeasurement:
+    """One registered defect (world frame, SI units)."""
+
+    id: str
+    kind: str
+    centroid_world: np.ndarray  # on the original surface (the fitted plane)
+    normal_world: np.ndarray
+    area_m2: float
+    extent_m: float
+    outline_world: np.ndarray  # (K, 3) on the plane
+    confidence: float  # mean voted probability of the class over the region's cells
+    views: int  # views that saw the region
+    best_views: list[int]  # log frame indices, best first
+    standoff_m: float  # mean camera range in the best views
+    gsd_m_per_px: float
+    cells: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0, np.int64))
+    max_depth_m: float | None = None
+    mean_depth_m: float | None = None
+    volume_m3: float | None = None
+    length_m: float | None = None
+    max_width_m: float | None = None
+    mean_width_m: float | None = None
+    plane_rms_m: float | None = None
+    extent_source: str = "votes"
+    geometric_edge_fraction: float | None = None  # share of the outline confirmed by depth edges
+    lat_deg: float | None = None
+    lon_deg: float | None = None
+    alt_m: float | None = None
+    outline_wgs84: list[tuple[float, float, float]] = field(default_factory=list)
+
+
+def fit_plane(points: np.ndarray, cfg: MeasureConfig, seed: int = 0) -> tuple[np.ndarray, float, float]:
+    """(normal, offset, inlier rms) of the dominant plane through points (open3d RANSAC)."""
+    o3d = import_open3d()
+    if len(points) < 3:
+        raise ValueError("a plane needs at least three points")
+    o3d.utility.random.seed(seed)
+    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    (a, b, c, d), inliers = pc.segment_plane(cfg.ransac_threshold_m, 3, cfg.ransac_iterations)
+    n = np.array([a, b, c])
+    s = np.linalg.norm(n)
+    n, d = n / s, d / s
+    inl = points[np.asarray(inliers)]
+    # least-squares refinement on the inliers
+    centre = inl.mean(axis=0)
+    _, _, vt = np.linalg.svd(inl - centre, full_matrices=False)
+    n2 = vt[2] * np.sign(vt[2] @ n)
+    d2 = -float(n2 @ centre)
+    rms = float(np.sqrt(np.mean((inl @ n2 + d2) ** 2)))
+    return n2, d2, rms
+
+
+class RegionMeasurer:
+    def __init__(self, surface: SurfaceMap, cfg: MeasureConfig, cam: CameraCalibration, voxel_m: float):
+        self.surface, self.cfg, self.cam, self.voxel_m = surface, cfg, cam, voxel_m
+        self.tree = cKDTree(surface.vertices_world)
+        self.area = surface.vertex_area_m2
+
+    # ------------------------------------------------------------ surface
+    def plane(self, cells: np.ndarray) -> tuple[PlaneFrame, float]:
+        v = self.surface.vertices_world
+        near = np.unique(np.concatenate(self.tree.query_ball_point(v[cells], self.cfg.ring_outer_m)))
+        d, _ = cKDTree(v[cells]).query(v[near])
+        ring = near[d > self.cfg.ring_inner_m]
+        if len(ring) < 10:
+            ring = near
+        n, off, rms = fit_plane(v[ring], self.cfg)
+        mean_n = self.surface.normals_world[cells].mean(axis=0)
+        if n @ mean_n < 0:
+            n, off = -n, -off
+        return PlaneFrame.from_plane(n, off, v[cells].mean(axis=0)), rms
+
+    def depression(self, cells: np.ndarray, plane: PlaneFrame) -> np.ndarray:
+        """Cells below the plane by more than the floor, connected to the voted cells."""
+        v = self.surface.vertices_world
+        near = np.unique(np.concatenate(self.tree.query_ball_point(v[cells], self.cfg.spall_search_m)))
+        deep = near[-plane.height(v[near]) >= self.cfg.spall_floor_m]
+        if len(deep) == 0:
+            return deep
+        lab = cluster_cells(v[deep], 1.6 * self.voxel_m)
+        voted = np.isin(deep, cells)
+        keep = np.isin(lab, np.unique(lab[voted])) if voted.any() else np.zeros(len(deep), bool)
+        return deep[keep]
+
+    # ---------------------------------------------------------- measuring
+    def measure(
+        self,
+        region: Region,
+        region_id: str,
+        records: list[ViewRecord],
+        probs: np.ndarray,
+        crack_fraction: np.ndarray,
+        images=None,
+    ) -> DefectMeasurement:
+        """`images(frame_index) -> (image, crack_mask)` gives a view's image evidence for crack widths."""
+        cells = region.cells
+        plane, rms = self.plane(cells)
+        source = "votes"
+        if region.class_id == SPALLING and self.cfg.spall_extent == "depression":
+            dep = self.depression(cells, plane)
+            if len(dep) >= max(6, len(cells) // 10):
+                cells, source = dep, "depression"
+        v = self.surface.vertices_world[cells]
+        proj_area = self.area[cells] * np.abs(self.surface.normals_world[cells] @ plane.normal)
+        uv = plane.to_2d(v)
+        w = proj_area / max(proj_area.sum(), 1e-12)
+        centroid = plane.to_3d((uv * w[:, None]).sum(axis=0, keepdims=True))[0]
+        raster = rasterize(uv, self.cfg.raster_m, self.voxel_m)
+        out2d = outline(raster)
+        views, best, standoff = self._views(cells, records)
+        conf = (
+            float(np.nanmean(probs[cells, region.class_id]))
+            if region.class_id != CRACK
+            else float(np.nanmean(np.maximum(np.nan_to_num(probs[cells, CRACK]), crack_fraction[cells])))
+        )
+        m = DefectMeasurement(
+            id=region_id,
+            kind=region.kind,
+            centroid_world=centroid,
+            normal_world=plane.normal,
+            area_m2=float(proj_area.sum()),
+            extent_m=_max_extent(uv),
+            outline_world=plane.to_3d(out2d),
+            confidence=conf,
+            views=views,
+            best_views=best,
+            standoff_m=standoff,
+            gsd_m_per_px=standoff / float(self.cam.intrinsics[0]),
+            cells=cells,
+            plane_rms_m=rms,
+            extent_source=source,
+        )
+        if region.class_id == SPALLING:
+            depth = np.maximum(-plane.height(v), 0.0)
+            m.max_depth_m = float(depth.max())
+            m.mean_depth_m = float((depth * proj_area).sum() / max(proj_area.sum(), 1e-12))
+            m.volume_m3 = float((depth * proj_area).sum())
+        else:
+            skel = thin(smooth_mask(raster.mask, 0.5 * self.voxel_m / self.cfg.raster_m))
+            spur_px = round(self.cfg.crack_spur_m / self.cfg.raster_m)
+            m.length_m = pruned_length_px(skel, spur_px) * self.cfg.raster_m
+            widths = self._crack_widths(cells, records, best, images)
+            if widths:
+                m.mean_width_m = float(np.median([a for a, _ in widths]))
+                m.max_width_m = float(np.median([b for _, b in widths]))
+                if m.length_m is not None:
+                    m.area_m2 = m.length_m * m.mean_width_m
+        return m
+
+    def _views(self, cells: np.ndarray, records: list[ViewRecord]) -> tuple[int, list[int], float]:
+        scored = []
+        for r in records:
+            hit = np.isin(r.cells, cells)
+            n = int(r.hits[hit].sum())
+            if n > 0:
+                scored.append((n, r.index, float(np.average(r.range_m[hit], weights=r.hits[hit]))))
+        scored.sort(key=lambda s: -s[0])
+        if not scored:
+            return 0, [], float("nan")
+        top = scored[: self.cfg.width_views]
+        return len(scored), [s[1] for s in scored], float(np.mean([s[2] for s in top]))
+
+    def _crack_widths(self, cells, records, best, images) -> list[tuple[float, float]]:
+        if images is None:
+            return []
+        by_index = {r.index: r for r in records}
+        out = []
+        f = float(self.cam.intrinsics[0])
+        for idx in best[: self.cfg.width_views]:
+            rec = by_index[idx]
+            got = images(idx)
+            if got is None:
+                continue
+            _, mask = got
+            T_cam_world = np.linalg.inv(rec.T_world_cam)
+            p = self.surface.vertices_world[cells] @ T_cam_world[:3, :3].T + T_cam_world[:3, 3]
+            p = p[p[:, 2] > 0.05]
+            if len(p) < 3:
+                continue
+            px = self.cam.project(p)
+            foot = np.zeros(mask.shape, np.uint8)
+            hull = cv2.convexHull(np.round(px).astype(np.int32).reshape(-1, 1, 2))
+            cv2.fillConvexPoly(foot, hull, 1)
+            foot = cv2.dilate(foot, np.ones((7, 7), np.uint8))
+            crack = (mask & (foot > 0)).astype(np.uint8)
+            if crack.sum() < 3:
+                continue
+            dt = cv2.distanceTransform(crack, cv2.DIST_L2, 3)
+            sk = thin(crack) > 0
+            w_px = np.maximum(2.0 * dt[sk] - 1.0, 1.0)
+            gsd = float(np.median(p[:, 2])) / f
+            out.append((float(w_px.mean() * gsd), float(np.percentile(w_px, 95) * gsd)))
+        return out
+
+
+def _max_extent(uv: np.ndarray) -> float:
+    if len(uv) < 2:
+        return 0.0
+    pts = uv
+    if len(uv) >= 4:
+        try:
+            pts = uv[ConvexHull(uv).vertices]
+        except Exception:  # collinear cells
+            pts = uv
+    d = pts[:, None, :] - pts[None, :, :]
+    return float(np.sqrt((d**2).sum(-1)).max())

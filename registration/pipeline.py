@@ -1,0 +1,215 @@
+"""`register(log, traj, detections, config) -> RegistrationResult`: depth, fusion, the multi-view
+vote, regions, measurements and georeferencing, as a sequence of small steps."""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from flightlog import FlightLog, Trajectory, read_tum
+from registration.config import RegistrationConfig
+from registration.evidence import DetectionEvidence, EvidenceSource, OracleEvidence
+from registration.frames import FrameSource
+from registration.fusion import SurfaceMap, TsdfFusion
+from registration.georef import GeoAnchor, anchor_of
+from registration.measure import DefectMeasurement, RegionMeasurer
+from registration.regions import group_regions
+from registration.vote import CellVotes, MultiViewVoter, ViewRecord
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class StageTimes:
+    depth_s: float = 0.0
+    fusion_s: float = 0.0
+    vote_s: float = 0.0
+    measure_s: float = 0.0
+    frames: int = 0
+
+    def per_frame(self) -> dict[str, float]:
+        n = max(self.frames, 1)
+        return {
+            "depth": self.depth_s / n,
+            "fusion": self.fusion_s / n,
+            "defects": (self.vote_s + self.measure_s) / n,
+        }
+
+
+@dataclass
+class RegistrationResult:
+    surface: SurfaceMap
+    votes: CellVotes
+    cell_class: np.ndarray  # (N,) decided class per cell, -1 undecided
+    defects: list[DefectMeasurement]
+    views: list[ViewRecord]
+    anchor: GeoAnchor | None
+    evidence: str
+    times: StageTimes = field(default_factory=StageTimes)
+    log_root: Path | None = None
+    skipped_frames: int = 0
+
+    def cell_probability(self) -> np.ndarray:
+        """(N,) voted probability of each cell's decided class (0 where undecided)."""
+        p = np.nan_to_num(self.votes.mean(), nan=0.0)
+        cls = np.clip(self.cell_class, 0, None)
+        return np.where(self.cell_class >= 0, p[np.arange(len(p)), cls], 0.0)
+
+
+def _progress(enabled: bool):
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    return Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeRemainingColumn(),
+        disable=not enabled,
+        transient=False,
+    )
+
+
+def _evidence(flight: FlightLog, detections, cfg: RegistrationConfig) -> EvidenceSource:
+    if detections is None or detections == "oracle":
+        if detections is None:
+            raise ValueError(
+                "detections are required: a detections.jsonl path, or 'oracle' for a simulated log"
+            )
+        return OracleEvidence(flight, cfg.camera)
+    if isinstance(detections, str | Path):
+        return DetectionEvidence(
+            detections,
+            cfg.camera,
+            cfg.vote.thresholds,
+            cfg.measure.crack_seg_block_px,
+            cfg.measure.crack_seg_k_sigma,
+        )
+    return detections
+
+
+def register(
+    flight: FlightLog | Path | str,
+    traj: Trajectory | Path | str,
+    detections,
+    config: RegistrationConfig | None = None,
+    progress: bool = False,
+) -> RegistrationResult:
+    """Register the defects of a flight onto its 3D map.
+
+    detections: a detections.jsonl path, an EvidenceSource, or "oracle" (ground-truth labels of a
+    simulated log; a test and benchmark mode)."""
+    cfg = config or RegistrationConfig()
+    flight = flight if isinstance(flight, FlightLog) else FlightLog.open(flight)
+    traj = traj if isinstance(traj, Trajectory) else read_tum(traj)
+    evidence = _evidence(flight, detections, cfg)
+    frames = FrameSource(flight, traj, cfg.depth, cfg.camera, cfg.right_camera, cfg.pose_tolerance_ns)
+    times = StageTimes()
+    with _progress(progress) as bar:
+        surface = _fuse(frames, cfg, times, bar)
+        voter = _vote(frames, surface, evidence, cfg, times, bar)
+        defects, cell_class = _measure(flight, frames, surface, voter, evidence, cfg, times)
+    anchor = None
+    try:
+        anchor = anchor_of(flight, cfg.georef)
+    except Exception as exc:  # a log without anchor still gets its map and defects in the world frame
+        log.warning("no georeferencing: %s", exc)
+    if anchor is not None:
+        for d in defects:
+            d.lat_deg, d.lon_deg, d.alt_m = map(float, anchor.to_wgs84(d.centroid_world)[0])
+            d.outline_wgs84 = [tuple(map(float, r)) for r in anchor.to_wgs84(d.outline_world)]
+    return RegistrationResult(
+        surface,
+        voter.votes,
+        cell_class,
+        defects,
+        voter.records,
+        anchor,
+        evidence.name,
+        times,
+        flight.root,
+        len(frames.skipped),
+    )
+
+
+def _fuse(frames: FrameSource, cfg: RegistrationConfig, times: StageTimes, bar) -> SurfaceMap:
+    fusion = TsdfFusion(cfg.fusion, frames.K_rect, cfg.depth.max_depth_m)
+    task = bar.add_task("depth + fusion", total=len(frames))
+    t = time.perf_counter()
+    for frame in frames:
+        t1 = time.perf_counter()
+        times.depth_s += t1 - t
+        fusion.integrate(frame)
+        t = time.perf_counter()
+        times.fusion_s += t - t1
+        times.frames += 1
+        bar.advance(task)
+    t0 = time.perf_counter()
+    surface = fusion.surface()
+    times.fusion_s += time.perf_counter() - t0
+    return surface
+
+
+def _vote(
+    frames: FrameSource,
+    surface: SurfaceMap,
+    evidence: EvidenceSource,
+    cfg: RegistrationConfig,
+    times: StageTimes,
+    bar,
+) -> MultiViewVoter:
+    voter = MultiViewVoter(surface, frames.cam, cfg.vote)
+    task = bar.add_task("multi-view vote", total=len(frames))
+    t0 = time.perf_counter()
+    for index, t_ns, image, T_world_cam in frames.views():
+        ev = evidence.evidence(t_ns, image)
+        if ev is not None:
+            voter.add_view(index, t_ns, T_world_cam, ev)
+        bar.advance(task)
+    times.vote_s += time.perf_counter() - t0
+    return voter
+
+
+def _measure(flight, frames: FrameSource, surface: SurfaceMap, voter: MultiViewVoter, evidence, cfg, times):
+    t0 = time.perf_counter()
+    regions = group_regions(surface, voter.votes, cfg.vote, cfg.regions)
+    measurer = RegionMeasurer(surface, cfg.measure, frames.cam, cfg.fusion.voxel_m)
+    pairs = dict(frames.pairs)
+    probs = voter.votes.mean()
+    frac = voter.votes.crack_fraction()
+
+    def images(index: int):
+        pair = pairs.get(index)
+        if pair is None:
+            return None
+        from flightlog import read_gray
+
+        img = read_gray(pair.left)
+        ev = evidence.evidence(pair.t_ns, img)
+        return None if ev is None else (img, ev.crack_mask)
+
+    defects = []
+    counters = {"crack": 0, "spalling": 0}
+    for region in sorted(regions, key=lambda r: -len(r.cells)):
+        counters[region.kind] += 1
+        rid = f"{'C' if region.kind == 'crack' else 'S'}{counters[region.kind]:03d}"
+        try:
+            m = measurer.measure(region, rid, voter.records, probs, frac, images)
+        except ValueError as exc:
+            log.warning("region %s not measured: %s", rid, exc)
+            continue
+        if m.kind == "crack" and (m.length_m or 0.0) < cfg.regions.min_crack_length_m:
+            continue
+        defects.append(m)
+    cell_class = voter.votes.decide(cfg.vote)
+    from flightlog import CLASS_ID
+
+    cell_class[cell_class == CLASS_ID["spalling"]] = 0
+    cell_class[cell_class == CLASS_ID["crack"]] = 0
+    for d in defects:
+        cell_class[d.cells] = CLASS_ID[d.kind]
+    times.measure_s += time.perf_counter() - t0
+    return defects, cell_class

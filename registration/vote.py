@@ -1,0 +1,143 @@
+"""The multi-view vote on the surface map (CSSC paper): each view casts its pixels onto the mesh;
+a cell takes, per view, the mean class probabilities of the pixels that hit it, and the per-view
+means are averaged across views. Crack pixels are cast at full resolution and counted per view."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from flightlog import DEFECT_CLASSES, CameraCalibration
+from registration.config import VoteConfig
+from registration.evidence import ImageEvidence
+from registration.fusion import SurfaceMap
+
+
+@dataclass
+class ViewRecord:
+    """What one view saw: its cells and how many of its rays hit each (for best views and crops)."""
+
+    index: int
+    t_ns: int
+    T_world_cam: np.ndarray
+    cells: np.ndarray  # (K,) vertex ids hit
+    hits: np.ndarray  # (K,) rays per vertex
+    range_m: np.ndarray  # (K,) mean distance along the ray
+    boxes: np.ndarray  # (B, 4) defect windows of this view
+    box_class: np.ndarray  # (B,)
+
+
+@dataclass
+class CellVotes:
+    """Running sums of the vote per surface cell."""
+
+    n_cells: int
+    prob_sum: np.ndarray = field(init=False)
+    views: np.ndarray = field(init=False)
+    crack_views: np.ndarray = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.prob_sum = np.zeros((self.n_cells, len(DEFECT_CLASSES)))
+        self.views = np.zeros(self.n_cells, np.int32)
+        self.crack_views = np.zeros(self.n_cells, np.int32)
+
+    def mean(self) -> np.ndarray:
+        """(N, C) mean probabilities (NaN for cells no view classified)."""
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return self.prob_sum / self.views[:, None]
+
+    def crack_fraction(self) -> np.ndarray:
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(self.views > 0, self.crack_views / np.maximum(self.views, 1), 0.0)
+
+    def decide(self, cfg: VoteConfig) -> np.ndarray:
+        """Class id per cell: the most probable defect class at or above its threshold, else 0; -1 where
+        fewer than `min_views` views classified the cell."""
+        p = self.mean()
+        out = np.zeros(self.n_cells, np.int64)
+        best = np.zeros(self.n_cells)
+        for c, name in enumerate(DEFECT_CLASSES):
+            if c == 0:
+                continue
+            pc = np.nan_to_num(p[:, c], nan=0.0)
+            take = (pc >= cfg.thresholds.get(name, 0.5)) & (pc > best)
+            out[take] = c
+            best[take] = pc[take]
+        out[self.views < cfg.min_views] = -1
+        return out
+
+
+class PixelRays:
+    """Unit ray directions (camera frame) of the original image's pixels on a grid."""
+
+    def __init__(self, cam: CameraCalibration, step: int):
+        self.step = step
+        u, v = np.meshgrid(np.arange(0, cam.width, step), np.arange(0, cam.height, step))
+        self.u, self.v = u.ravel(), v.ravel()
+        self.dirs = self.of(cam, np.stack([self.u, self.v], axis=1).astype(np.float64))
+
+    @staticmethod
+    def of(cam: CameraCalibration, px: np.ndarray) -> np.ndarray:
+        xy = cam.undistort_normalized(px)
+        d = np.concatenate([xy, np.ones((len(xy), 1))], axis=1)
+        return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
+def cast_pixels(surface: SurfaceMap, T_world_cam: np.ndarray, dirs_cam: np.ndarray, cfg: VoteConfig):
+    """(vertex id or -1, range m) of rays through pixels; grazing or far hits count as misses."""
+    R, o = T_world_cam[:3, :3], T_world_cam[:3, 3]
+    d = dirs_cam @ R.T
+    hit = surface.cast(np.broadcast_to(o, d.shape), d)
+    ok = (
+        (hit["vertex"] >= 0)
+        & (hit["cos_incidence"] >= np.cos(cfg.max_incidence_rad))
+        & (hit["t_hit"] <= cfg.max_range_m)
+    )
+    vid = np.where(ok, hit["vertex"], -1)
+    return vid, np.where(ok, hit["t_hit"], np.inf)
+
+
+class MultiViewVoter:
+    """Adds views one by one; `votes` holds the result."""
+
+    def __init__(self, surface: SurfaceMap, cam: CameraCalibration, cfg: VoteConfig):
+        self.surface, self.cam, self.cfg = surface, cam, cfg
+        self.rays = PixelRays(cam, cfg.pixel_step)
+        self.votes = CellVotes(len(surface))
+        self.records: list[ViewRecord] = []
+
+    def add_view(self, index: int, t_ns: int, T_world_cam: np.ndarray, ev: ImageEvidence) -> None:
+        n_cells = len(self.surface)
+        vid, rng = cast_pixels(self.surface, T_world_cam, self.rays.dirs, self.cfg)
+        p = ev.probs[self.rays.v, self.rays.u]
+        classified = (vid >= 0) & np.all(np.isfinite(p), axis=1)
+        hit = vid >= 0
+        cells, hits = np.unique(vid[hit], return_counts=True)
+        rsum = np.bincount(vid[hit], weights=rng[hit], minlength=n_cells)[cells]
+        self.records.append(
+            ViewRecord(
+                index,
+                t_ns,
+                T_world_cam,
+                cells.astype(np.int32),
+                hits.astype(np.int32),
+                (rsum / hits).astype(np.float32),
+                ev.boxes,
+                ev.box_class,
+            )
+        )
+        if classified.any():
+            v = vid[classified]
+            cnt = np.bincount(v, minlength=n_cells)
+            seen = np.nonzero(cnt)[0]
+            for c in range(p.shape[1]):
+                s = np.bincount(v, weights=p[classified, c], minlength=n_cells)
+                self.votes.prob_sum[seen, c] += s[seen] / cnt[seen]
+            self.votes.views[seen] += 1
+        if ev.crack_mask.any():
+            yy, xx = np.nonzero(ev.crack_mask)
+            d = PixelRays.of(self.cam, np.stack([xx, yy], axis=1).astype(np.float64))
+            cv, _ = cast_pixels(self.surface, T_world_cam, d, self.cfg)
+            cv = np.unique(cv[cv >= 0])
+            self.votes.crack_views[cv] += 1
