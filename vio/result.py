@@ -1,0 +1,115 @@
+"""A whole run's estimates: TUM trajectory plus a side file of covariances, states and timings.
+
+`VioResult.write(path)` writes `path` (TUM, image timestamps) and beside it
+`<stem>.vio.npz` with one row per estimate:
+
+    t_ns (N,) int64, t_imu_ns (N,), p_imu_in_world (N, 3), q_world_imu (N, 4) w x y z,
+    v_imu_in_world (N, 3), gyro_bias_rad_s (N, 3), accel_bias_m_s2 (N, 3),
+    cov_pose (N, 6, 6) and cov_pose_world (N, 6, 6)  (conventions in vio/estimate.py),
+    T_prev_cur (N, 4, 4) and cov_rel (N, 6, 6)  (NaN where there is none: first frame, resets),
+    still (N,) bool, reset (N,) bool, n_features (N,), n_used (N,), time_offset_s (N,),
+    timing_names (K,) str and timings_ms (N, K).
+
+and `<stem>.timings.csv` with the per-frame timings.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from flightlog import Trajectory, write_tum
+from vio.estimate import VioEstimate
+from vio.warnings import VioWarnings
+
+TIMING_NAMES = ("io_ms", "frontend_ms", "propagation_ms", "update_ms", "total_ms")
+
+
+@dataclass
+class VioResult:
+    estimates: list[VioEstimate]
+    warnings: VioWarnings = field(default_factory=VioWarnings)
+    frames_in: int = 0  # stereo frames offered to the VIO
+    duration_s: float = 0.0  # time spanned by the frames offered
+
+    def __len__(self) -> int:
+        return len(self.estimates)
+
+    def trajectory(self) -> Trajectory:
+        if not self.estimates:
+            return Trajectory(np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 4)))
+        return Trajectory(
+            np.array([e.t_ns for e in self.estimates], dtype=np.int64),
+            np.stack([e.p_imu_in_world for e in self.estimates]),
+            np.stack([e.q_world_imu for e in self.estimates]),
+        )
+
+    def timings(self) -> dict[str, np.ndarray]:
+        """Per-frame timings (ms) by name; missing entries are 0."""
+        names = sorted({k for e in self.estimates for k in e.timings_ms} | set(TIMING_NAMES))
+        return {k: np.array([e.timings_ms.get(k, 0.0) for e in self.estimates]) for k in names}
+
+    def timing_summary(self) -> dict[str, float]:
+        """Mean ms per frame of each part, and the real-time factor (data time / processing time)."""
+        t = self.timings()
+        out = {k: float(np.mean(v)) if len(v) else 0.0 for k, v in t.items()}
+        total_s = float(np.sum(t["total_ms"])) * 1e-3 if len(t["total_ms"]) else 0.0
+        out["realtime_factor"] = self.duration_s / total_s if total_s > 0 else float("nan")
+        return out
+
+    def write(self, path: Path | str) -> dict[str, Path]:
+        path = Path(path)
+        write_tum(path, self.trajectory())
+        side = path.with_name(path.stem + ".vio.npz")
+        np.savez_compressed(side, **self.arrays())
+        timings = self.timings()
+        csv = path.with_name(path.stem + ".timings.csv")
+        names = list(timings)
+        with csv.open("w") as f:
+            f.write("#t_ns," + ",".join(names) + "\n")
+            for i, e in enumerate(self.estimates):
+                f.write(f"{e.t_ns}," + ",".join(f"{timings[k][i]:.3f}" for k in names) + "\n")
+        return {"trajectory": path, "states": side, "timings": csv}
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        est = self.estimates
+        n = len(est)
+        nan44 = np.full((4, 4), np.nan)
+        nan66 = np.full((6, 6), np.nan)
+        timings = self.timings()
+        names = list(timings)
+        return {
+            "t_ns": np.array([e.t_ns for e in est], dtype=np.int64),
+            "t_imu_ns": np.array([e.t_imu_ns for e in est], dtype=np.int64),
+            "p_imu_in_world": np.stack([e.p_imu_in_world for e in est]) if n else np.zeros((0, 3)),
+            "q_world_imu": np.stack([e.q_world_imu for e in est]) if n else np.zeros((0, 4)),
+            "v_imu_in_world": np.stack([e.v_imu_in_world for e in est]) if n else np.zeros((0, 3)),
+            "gyro_bias_rad_s": np.stack([e.gyro_bias_rad_s for e in est]) if n else np.zeros((0, 3)),
+            "accel_bias_m_s2": np.stack([e.accel_bias_m_s2 for e in est]) if n else np.zeros((0, 3)),
+            "cov_pose": np.stack([e.cov_pose for e in est]) if n else np.zeros((0, 6, 6)),
+            "cov_pose_world": np.stack([e.cov_pose_world for e in est]) if n else np.zeros((0, 6, 6)),
+            "T_prev_cur": np.stack([e.T_prev_cur if e.T_prev_cur is not None else nan44 for e in est])
+            if n
+            else np.zeros((0, 4, 4)),
+            "cov_rel": np.stack([e.cov_rel if e.cov_rel is not None else nan66 for e in est])
+            if n
+            else np.zeros((0, 6, 6)),
+            "still": np.array([e.still for e in est], dtype=bool),
+            "reset": np.array([e.reset for e in est], dtype=bool),
+            "n_features": np.array([e.n_features for e in est], dtype=np.int64),
+            "n_used": np.array([e.n_used for e in est], dtype=np.int64),
+            "time_offset_s": np.array([e.time_offset_s for e in est]),
+            "timing_names": np.array(names),
+            "timings_ms": np.stack([timings[k] for k in names], axis=1) if n else np.zeros((0, len(names))),
+        }
+
+
+def load_states(path: Path | str) -> dict[str, np.ndarray]:
+    """The `<stem>.vio.npz` side file of a written trajectory (pass the .tum or the .npz path)."""
+    path = Path(path)
+    if path.suffix != ".npz":
+        path = path.with_name(path.stem + ".vio.npz")
+    with np.load(path) as data:
+        return {k: data[k] for k in data.files}
