@@ -77,7 +77,7 @@ def outline(raster: CellRaster) -> np.ndarray:
     contours, _ = cv2.findContours(raster.mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
     if not contours:
         return np.zeros((0, 2))
-    c = max(contours, key=cv2.contourArea).reshape(-1, 2)
+    c = cv2.approxPolyDP(max(contours, key=cv2.contourArea), 1.0, True).reshape(-1, 2)
     return raster.pixel_to_uv(c)
 
 
