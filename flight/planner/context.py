@@ -1,0 +1,99 @@
+"""Everything the planning steps share: the structure, its geometry and target cells, the
+camera, the configuration and the derived standoff and view limits."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from flight.camera import PlanningCamera
+from flight.config import FlightConfig
+from flight.planner.geometry import StructureGeometry
+from flight.planner.reach import ViewLimits
+from flight.planner.surfaces import Surface, SurfaceCells, sample_cells, target_surfaces
+from flight.planner.views import ViewCriteria
+from flight.structure import Structure
+
+
+class PlanningError(ValueError):
+    """The inspection cannot be planned as asked; the message says what and why."""
+
+
+@dataclass
+class PlanContext:
+    structure: Structure
+    camera: PlanningCamera
+    config: FlightConfig
+    geometry: StructureGeometry
+    surfaces: list[Surface]
+    cells: SurfaceCells
+    gsd_m: float  # target GSD (what coverage counts)
+    standoff_m: float  # planned distance to fronto-parallel surfaces
+
+    @property
+    def home(self) -> np.ndarray:
+        return np.asarray(self.config.planner.home_enu_m, dtype=np.float64)
+
+    @property
+    def limits(self) -> ViewLimits:
+        pc = self.config.planner
+        return ViewLimits(
+            standoff_m=self.standoff_m,
+            gsd_max_m=self.gsd_m,
+            max_incidence_rad=float(np.radians(pc.max_incidence_deg)),
+            min_clearance_m=pc.min_clearance_m,
+            min_altitude_m=pc.min_altitude_m,
+            max_altitude_z_m=float(self.home[2] + pc.max_altitude_m),
+        )
+
+    @property
+    def criteria(self) -> ViewCriteria:
+        return ViewCriteria(
+            gsd_max_m=self.gsd_m, max_incidence_rad=float(np.radians(self.config.planner.max_incidence_deg))
+        )
+
+    def feasible(self, p: np.ndarray, clearance_m: float | None = None) -> np.ndarray:
+        """(N,) True where a path point keeps the clearance, the altitude above ground/water and the
+        ceiling. The clearance must hold with one sample step to spare, so a path sampled at half
+        a step passes `StructureGeometry.segment_min_clearance` (which subtracts half a step)."""
+        pc = self.config.planner
+        c = pc.min_clearance_m if clearance_m is None else clearance_m
+        p = np.asarray(p, dtype=np.float64).reshape(-1, 3)
+        ok = self.geometry.clearance(p) >= c + self.geometry.sample_step_m
+        ok &= self.geometry.height_above_floor(p) >= pc.min_altitude_m
+        ok &= p[:, 2] <= self.home[2] + pc.max_altitude_m
+        return ok
+
+
+def make_context(structure: Structure, camera: PlanningCamera, config: FlightConfig) -> PlanContext:
+    pc = config.planner
+    if pc.standoff_m is not None:
+        standoff = pc.standoff_m
+        gsd = pc.gsd_mm / 1000.0 if pc.gsd_mm is not None else camera.gsd_at(standoff)
+    else:
+        gsd = pc.gsd_mm / 1000.0  # type: ignore[operator]
+        standoff = pc.standoff_fraction * camera.standoff_for_gsd(gsd)
+    if camera.gsd_at(standoff) > gsd * (1 + 1e-9):
+        raise PlanningError(
+            f"standoff {standoff:.2f} m gives {camera.gsd_at(standoff) * 1000:.2f} mm/px with camera "
+            f"'{camera.name}' (f = {camera.f_px:.0f} px), coarser than the target {gsd * 1000:.2f} mm/px"
+        )
+    if standoff < pc.min_clearance_m:
+        finest = pc.min_clearance_m / (pc.standoff_fraction * camera.f_px) * 1000.0
+        raise PlanningError(
+            f"unreachable GSD: {gsd * 1000:.2f} mm/px needs the camera '{camera.name}' "
+            f"(f = {camera.f_px:.0f} px) "
+            f"within {standoff:.2f} m of the surface, closer than the minimum clearance "
+            f"{pc.min_clearance_m:.2f} m; the finest GSD this camera reaches with that clearance is "
+            f"{finest:.2f} mm/px (or use a longer lens / a smaller clearance)"
+        )
+    geometry = StructureGeometry(structure, sample_step_m=pc.clearance_sample_m)
+    home = np.asarray(pc.home_enu_m, dtype=np.float64)
+    if geometry.clearance(home[None])[0] < pc.min_clearance_m:
+        raise PlanningError(f"home {home.tolist()} is within {pc.min_clearance_m} m of the structure")
+    surfaces = target_surfaces(structure)
+    cells = sample_cells(structure, geometry, surfaces, pc.cell_size_m, pc.min_underside_gap_m)
+    if len(cells) == 0:
+        raise PlanningError(f"structure '{structure.name}' has no surface to inspect (all inspect: false?)")
+    return PlanContext(structure, camera, config, geometry, surfaces, cells, gsd, standoff)

@@ -1,0 +1,221 @@
+"""Order the passes into a flight, connect them with safe transits, and split the flight into
+sorties that each fit the battery.
+
+Order: groups (one element's structure scan, one underside's rows, one gap pass) are taken
+nearest-first; inside a group the layers go in order (bottom up, or top down with
+`start_from_top`), each pass flown in the direction (and, for closed loops, from the vertex)
+nearest to where the vehicle is.
+Sorties: passes are added in order while take-off, the flight so far, the next pass and the
+way back home still fit the usable energy (battery less the reserve).
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from flight.planner.context import PlanContext, PlanningError
+from flight.planner.energy import Cost, hover_cost, path_cost, vertical_cost
+from flight.planner.passes import Pass
+from flight.planner.transit import TransitPlanner
+
+ROUTE_EXACT_FRACTION = 0.75  # plan the real way home once a sortie has used this share of its energy
+RETURN_GUESS_FACTOR = 2.0
+
+
+@dataclass
+class Leg:
+    kind: str  # takeoff | transit | pass | land
+    points: np.ndarray  # (K, 3)
+    speed_m_s: float
+    cost: Cost
+    pass_: Pass | None = None
+
+
+@dataclass
+class Sortie:
+    index: int
+    legs: list[Leg] = field(default_factory=list)
+
+    @property
+    def cost(self) -> Cost:
+        total = Cost()
+        for leg in self.legs:
+            total = total + leg.cost
+        return total
+
+    @property
+    def passes(self) -> list[Pass]:
+        return [leg.pass_ for leg in self.legs if leg.pass_ is not None]
+
+    def path(self) -> np.ndarray:
+        """All waypoints of the sortie in flight order (M, 3), home first and last."""
+        pts = [self.legs[0].points[:1]]
+        for leg in self.legs:
+            pts.append(leg.points[1:] if len(pts) else leg.points)
+        return np.vstack(pts)
+
+
+def _orient(p: Pass, here: np.ndarray) -> Pass:
+    """The pass flown from the end (or loop vertex) nearest to `here`."""
+    if p.closed:
+        d = np.linalg.norm(p.points[:-1] - here, axis=1)
+        return p.rotated(int(np.argmin(d)))
+    if np.linalg.norm(p.end - here) < np.linalg.norm(p.start - here):
+        return p.reversed()
+    return p
+
+
+def order_passes(passes: list[Pass], start: np.ndarray) -> list[Pass]:
+    groups: dict[str, list[Pass]] = defaultdict(list)
+    for p in passes:
+        groups[p.group].append(p)
+    here = np.asarray(start, dtype=np.float64)
+    out: list[Pass] = []
+    while groups:
+
+        def entry_distance(name: str, here: np.ndarray = here) -> float:
+            first_layer = min(q.layer for q in groups[name])
+            cands = [q for q in groups[name] if q.layer == first_layer]
+            return min(float(np.min(np.linalg.norm(q.points - here, axis=1))) for q in cands)
+
+        name = min(groups, key=entry_distance)
+        members = groups.pop(name)
+        for layer in sorted({q.layer for q in members}):
+            todo = [q for q in members if q.layer == layer]
+            while todo:
+                j = int(np.argmin([float(np.min(np.linalg.norm(q.points - here, axis=1))) for q in todo]))
+                q = _orient(todo.pop(j), here)
+                out.append(q)
+                here = q.end
+    return out
+
+
+class SortieBuilder:
+    def __init__(self, ctx: PlanContext, transits: TransitPlanner):
+        self.ctx = ctx
+        self.transits = transits
+        pc = ctx.config.planner
+        self.home = ctx.home
+        self.top = ctx.home + np.array([0.0, 0.0, pc.takeoff_altitude_m])
+        climb = ctx.geometry.segment_min_clearance(self.home[None], self.top[None])[0]
+        if climb < pc.min_clearance_m:
+            raise PlanningError(
+                f"the take-off climb from home {self.home.tolist()} to {pc.takeoff_altitude_m} m "
+                "comes too close to the structure"
+            )
+
+    def _transit_leg(self, a: np.ndarray, b: np.ndarray, entry: bool = False) -> Leg:
+        pc = self.ctx.config.planner
+        pts = self.transits.route(a, b)
+        if pc.entrance_altitude_m is not None and entry:
+            pts = self._via_entrance(pts)
+        return Leg(
+            "transit",
+            pts,
+            pc.transit_speed_m_s,
+            path_cost(pts, pc.transit_speed_m_s, self.ctx.config.vehicle),
+        )
+
+    def _via_entrance(self, pts: np.ndarray) -> np.ndarray:
+        """QGroundControl's entrance altitude: arrive above the pass start and descend to it."""
+        pc = self.ctx.config.planner
+        b = pts[-1]
+        above = np.array([b[0], b[1], self.home[2] + pc.entrance_altitude_m])
+        if not self.transits.segment_ok(above, b, pc.min_clearance_m):
+            return pts
+        try:
+            head = self.transits.route(pts[0], above)
+        except PlanningError:
+            return pts
+        return np.vstack([head, b[None]])
+
+    def _pass_leg(self, p: Pass) -> Leg:
+        v = self.ctx.config.vehicle
+        pc = self.ctx.config.planner
+        cost = path_cost(p.points, p.speed_m_s, v) + hover_cost(v, pc.settle_s)
+        return Leg("pass", p.points, p.speed_m_s, cost, pass_=p)
+
+    def _return_cost(self, p: np.ndarray, exact: bool) -> Cost:
+        """The way home from p and the landing: the actual transit when `exact`, otherwise a rough
+        guess (RETURN_GUESS_FACTOR x the straight line), used only far from the battery limit."""
+        pc = self.ctx.config.planner
+        v = self.ctx.config.vehicle
+        if exact:
+            pts = self.transits.route(p, self.top)
+        else:
+            pts = np.array([p, p + RETURN_GUESS_FACTOR * (self.top - p)])
+        return path_cost(pts, pc.transit_speed_m_s, v) + vertical_cost(pc.takeoff_altitude_m, v, up=False)
+
+    def _open(self, index: int) -> Sortie:
+        pc = self.ctx.config.planner
+        v = self.ctx.config.vehicle
+        s = Sortie(index)
+        s.legs.append(
+            Leg(
+                "takeoff",
+                np.array([self.home, self.top]),
+                v.climb_speed_m_s,
+                vertical_cost(pc.takeoff_altitude_m, v, up=True),
+            )
+        )
+        return s
+
+    def _close(self, s: Sortie, here: np.ndarray) -> None:
+        pc = self.ctx.config.planner
+        v = self.ctx.config.vehicle
+        s.legs.append(self._transit_leg(here, self.top))
+        s.legs.append(
+            Leg(
+                "land",
+                np.array([self.top, self.home]),
+                v.descent_speed_m_s,
+                vertical_cost(pc.takeoff_altitude_m, v, up=False),
+            )
+        )
+
+    def build(self, ordered: list[Pass]) -> list[Sortie]:
+        usable = self.ctx.config.vehicle.usable_energy_wh
+        sorties: list[Sortie] = []
+        cur = self._open(1)
+        here = self.top.copy()
+        used = cur.cost.energy_wh
+        prev_group = None
+        for p in ordered:
+            entry = p.group != prev_group
+            t_in = self._transit_leg(here, p.start, entry=entry)
+            leg = self._pass_leg(p)
+            back = self._return_cost(
+                p.end, exact=used + t_in.cost.energy_wh + leg.cost.energy_wh > ROUTE_EXACT_FRACTION * usable
+            )
+            if (
+                used + t_in.cost.energy_wh + leg.cost.energy_wh + back.energy_wh > usable
+                and len(cur.legs) > 1
+            ):
+                self._close(cur, here)
+                sorties.append(cur)
+                cur = self._open(len(sorties) + 1)
+                here = self.top.copy()
+                used = cur.cost.energy_wh
+                t_in = self._transit_leg(here, p.start, entry=True)
+                if used + t_in.cost.energy_wh + leg.cost.energy_wh + back.energy_wh > usable:
+                    need = t_in.cost.energy_wh + leg.cost.energy_wh + back.energy_wh
+                    raise PlanningError(
+                        f"pass '{p.name}' alone needs {need:.1f} Wh with the way there and back, more than "
+                        f"the usable {usable:.1f} Wh of one battery"
+                    )
+            cur.legs.extend([t_in, leg])
+            used += t_in.cost.energy_wh + leg.cost.energy_wh
+            here = p.end.copy()
+            prev_group = p.group
+        self._close(cur, here)
+        sorties.append(cur)
+        for s in sorties:
+            if s.cost.energy_wh > usable + 1e-6:
+                raise PlanningError(
+                    f"sortie {s.index} needs {s.cost.energy_wh:.1f} Wh, more than the usable "
+                    f"{usable:.1f} Wh (battery less reserve)"
+                )
+        return sorties
