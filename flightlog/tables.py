@@ -40,6 +40,11 @@ def read_rows(path: Path, n_cols: int, issues: IssueList, *, min_cols: int | Non
         if not line or line.startswith("#"):
             continue
         parts = [p.strip() for p in line.split(",")]
+        if lineno == len(lines) and not complete_last:
+            # A last line without its newline was cut while being written: even when it has all its
+            # fields, its last value may be cut short, so it is never trusted.
+            issues.add("truncated_line", path, f"line {lineno}: incomplete last line (no newline); skipped")
+            continue
         if not (lo <= len(parts) <= n_cols):
             is_cut = lineno == len(lines) and not complete_last
             kind = "truncated_line" if is_cut else "malformed_line"

@@ -27,6 +27,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from flightlog import FlightLogWriter, TelemetryRecord
+from flightlog.writer import IMAGE_HEADER
 from sim.sensors.camera import StereoConfig
 from sim.sensors.head import HeadConfig, check_snapshot, head_state, interpolate_snapshot
 from sim.sensors.imu import ImuConfig, ImuModel
@@ -79,6 +80,10 @@ class FlightRecorder:
         base_meta.update(meta or {})
         self.writer = FlightLogWriter(self.root, cams if c.record_images else {"cam0": cams["cam0"]},
                                       c.imu.calibration(), base_meta, png_compression=c.png_compression)
+        if not c.record_images:  # an IMU-only log is still a valid ASL folder with an empty image list
+            listing = self.writer.mav0 / "cam0" / "data.csv"
+            if not listing.exists():
+                listing.write_text(IMAGE_HEADER + "\n")
         self.writer.write_file("structure.yaml", _yaml(world.structure()))
         self.writer.write_file("world.yaml", _yaml(world.description()))
         self.writer.write_defects(world.defects_truth())
