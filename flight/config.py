@@ -40,6 +40,7 @@ class VehicleConfig(_Model):
     climb_speed_m_s: float = Field(1.0, gt=0)
     descent_speed_m_s: float = Field(0.7, gt=0)
     yaw_rate_deg_s: float = Field(45.0, gt=0)
+    mission_item_limit: int = Field(700, ge=10)  # items the autopilot stores (ArduPilot, 2 MB boards)
 
     @property
     def battery_energy_wh(self) -> float:
@@ -70,6 +71,7 @@ class PlannerConfig(_Model):
     # flying
     inspection_speed_m_s: float = Field(1.0, gt=0)
     transit_speed_m_s: float = Field(2.0, gt=0)
+    fast_transit_min_m: float = Field(6.0, ge=0.0)  # shorter transits stay at inspection speed
     takeoff_altitude_m: float = Field(2.0, gt=0)
     settle_s: float = Field(1.0, ge=0.0)  # hold at the start of each pass (yaw and gimbal settle)
     home_enu_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # take-off point in the world frame

@@ -25,7 +25,7 @@ from rich.table import Table
 from flight.config import FlightConfig
 from flight.link.connection import VehicleLink
 from flight.link.display import FlightView, render
-from flight.link.errors import LinkError, LinkLostError, PreflightError
+from flight.link.errors import LinkError, PreflightError
 from flight.link.preflight import Check, geometry_checks, vehicle_checks, wait_ready
 from flight.link.telemetry import TelemetryCsv, enu_position, record_from_state
 from flight.link.transfer import upload_verified

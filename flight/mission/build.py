@@ -9,15 +9,14 @@ once that waypoint is reached, while the vehicle heads for the next one. So a pa
     DO_CHANGE_SPEED inspection speed, DO_SET_CAM_TRIGG_DIST d (trigger at once)
     NAV_WAYPOINT ... (pointing items after a waypoint where the pointing changes)
     NAV_WAYPOINT pass end
-    DO_SET_CAM_TRIGG_DIST 0, DO_CHANGE_SPEED transit speed
+    DO_SET_CAM_TRIGG_DIST 0
+    (DO_CHANGE_SPEED transit speed, when the transit that follows is long)
 
 ArduCopter keeps a CONDITION_YAW heading over later waypoints only with WP_YAW_BEHAVIOR = 0
 (flight/link sets it); PX4 takes the heading from NAV_WAYPOINT param4, written for PX4 only.
 """
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
@@ -42,6 +41,7 @@ class ItemBuilder:
         self._yaw_deg: float | None = None
         self._pitch_deg: float | None = None
         self._roi = False
+        self._speed: float | None = None
 
     # ------------------------------------------------------------ helpers
     def _lla(self, p: np.ndarray) -> tuple[float, float, float]:
@@ -66,6 +66,9 @@ class ItemBuilder:
         )
 
     def speed(self, v: float) -> None:
+        if self._speed is not None and abs(self._speed - v) < 1e-9:
+            return
+        self._speed = float(v)
         self.items.append(
             MissionItem(mavlink.MAV_CMD_DO_CHANGE_SPEED, FRAME_MISSION, 1.0, float(v), -1.0, 0.0)
         )
@@ -193,7 +196,6 @@ class ItemBuilder:
                 if changed:
                     self.point(float(p.yaw[k]), float(p.pitch[k]), p.roi[k])
         self.capture(0.0, p.speed_m_s)
-        self.speed(self.cfg.transit_speed_m_s)
 
     def land(self) -> None:
         if self.cfg.end_action == "rtl":
@@ -217,6 +219,7 @@ def sortie_items(
             b.takeoff(float(leg.points[-1][2] - b.home[2]))
             b.speed(cfg.transit_speed_m_s)
         elif leg.kind == "transit":
+            b.speed(leg.speed_m_s)
             for p in leg.points[1:-1]:
                 b.waypoint(p)
             if leg is sortie.legs[-2]:  # the way home: its end is the point above home
@@ -228,5 +231,8 @@ def sortie_items(
     return b.items
 
 
-def is_position_item(item: MissionItem) -> bool:
-    return item.has_position and math.isfinite(item.z)
+def pass_item_count(p: Pass, anchor: Anchor, home_enu: np.ndarray, cfg: PlannerConfig) -> int:
+    """Mission items one pass needs on its own (its pointing set afresh)."""
+    b = ItemBuilder(anchor, home_enu, cfg)
+    b.flight_pass(p)
+    return len(b.items)

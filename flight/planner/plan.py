@@ -20,7 +20,7 @@ from scipy.spatial import ConvexHull
 from flight.camera import PlanningCamera
 from flight.config import FlightConfig
 from flight.geo import enu_to_geodetic
-from flight.mission.build import sortie_items
+from flight.mission.build import pass_item_count, sortie_items
 from flight.mission.items import FencePolygon, MissionItem, PlanBundle
 from flight.mission.qgc_plan import write_plan
 from flight.mission.waypoints import write_waypoints
@@ -261,7 +261,9 @@ def plan_inspection(
     top = ctx.home + np.array([0.0, 0.0, pc.takeoff_altitude_m])
     ordered = order_passes(passes, top)
     transits = TransitPlanner(ctx, np.vstack([ctx.home[None], top[None]] + [p.points for p in ordered]))
-    sorties = SortieBuilder(ctx, transits).build(ordered)
+    sorties = SortieBuilder(
+        ctx, transits, lambda p: pass_item_count(p, structure.anchor, ctx.home, pc)
+    ).build(ordered)
     step("clearance check")
     worst, bad = verify_flight(ctx, sorties)
     if bad:

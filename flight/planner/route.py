@@ -12,6 +12,7 @@ way back home still fit the usable energy (battery less the reserve).
 from __future__ import annotations
 
 from collections import defaultdict
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -93,10 +94,19 @@ def order_passes(passes: list[Pass], start: np.ndarray) -> list[Pass]:
     return out
 
 
+ItemCount = Callable[[Pass], int]
+BASE_ITEMS = 3  # ArduPilot's home item, take-off, speed
+RETURN_ITEMS = 12  # room kept for the way home (transit waypoints, landing)
+
+
 class SortieBuilder:
-    def __init__(self, ctx: PlanContext, transits: TransitPlanner):
+    """Packs ordered passes into sorties that fit the usable energy and the autopilot's
+    mission item limit (`item_count` gives the mission items a pass needs)."""
+
+    def __init__(self, ctx: PlanContext, transits: TransitPlanner, item_count: ItemCount | None = None):
         self.ctx = ctx
         self.transits = transits
+        self.item_count = item_count or (lambda p: 4 * len(p.points) + 6)
         pc = ctx.config.planner
         self.home = ctx.home
         self.top = ctx.home + np.array([0.0, 0.0, pc.takeoff_altitude_m])
@@ -112,12 +122,9 @@ class SortieBuilder:
         pts = self.transits.route(a, b)
         if pc.entrance_altitude_m is not None and entry:
             pts = self._via_entrance(pts)
-        return Leg(
-            "transit",
-            pts,
-            pc.transit_speed_m_s,
-            path_cost(pts, pc.transit_speed_m_s, self.ctx.config.vehicle),
-        )
+        length = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
+        v = pc.transit_speed_m_s if length >= pc.fast_transit_min_m else pc.inspection_speed_m_s
+        return Leg("transit", pts, v, path_cost(pts, v, self.ctx.config.vehicle))
 
     def _via_entrance(self, pts: np.ndarray) -> np.ndarray:
         """QGroundControl's entrance altitude: arrive above the pass start and descend to it."""
@@ -182,24 +189,32 @@ class SortieBuilder:
         cur = self._open(1)
         here = self.top.copy()
         used = cur.cost.energy_wh
+        limit = self.ctx.config.vehicle.mission_item_limit - RETURN_ITEMS
+        n_items = BASE_ITEMS
         prev_group = None
         for p in ordered:
             entry = p.group != prev_group
             t_in = self._transit_leg(here, p.start, entry=entry)
             leg = self._pass_leg(p)
+            add_items = self.item_count(p) + len(t_in.points) - 2
             back = self._return_cost(
                 p.end, exact=used + t_in.cost.energy_wh + leg.cost.energy_wh > ROUTE_EXACT_FRACTION * usable
             )
-            if (
-                used + t_in.cost.energy_wh + leg.cost.energy_wh + back.energy_wh > usable
-                and len(cur.legs) > 1
-            ):
+            too_much = used + t_in.cost.energy_wh + leg.cost.energy_wh + back.energy_wh > usable
+            if (too_much or n_items + add_items > limit) and len(cur.legs) > 1:
                 self._close(cur, here)
                 sorties.append(cur)
                 cur = self._open(len(sorties) + 1)
                 here = self.top.copy()
                 used = cur.cost.energy_wh
+                n_items = BASE_ITEMS
                 t_in = self._transit_leg(here, p.start, entry=True)
+                add_items = self.item_count(p) + len(t_in.points) - 2
+                if n_items + add_items > limit:
+                    raise PlanningError(
+                        f"pass '{p.name}' alone needs {add_items} mission items, more than the vehicle's "
+                        f"limit of {self.ctx.config.vehicle.mission_item_limit}"
+                    )
                 if used + t_in.cost.energy_wh + leg.cost.energy_wh + back.energy_wh > usable:
                     need = t_in.cost.energy_wh + leg.cost.energy_wh + back.energy_wh
                     raise PlanningError(
@@ -208,6 +223,7 @@ class SortieBuilder:
                     )
             cur.legs.extend([t_in, leg])
             used += t_in.cost.energy_wh + leg.cost.energy_wh
+            n_items += add_items
             here = p.end.copy()
             prev_group = p.group
         self._close(cur, here)
