@@ -90,7 +90,8 @@ class GeometricConfig(_Model):
     step_m: float = Field(0.006, gt=0.0)  # a depth step above this across an edge is a true edge
     radius_px: int = Field(50, ge=1)  # region growing stays within this radius of the seed
     slit_max_width_px: int = Field(3, ge=0)  # gaps between parallel edges narrower than this are slits
-    smooth_px: int = Field(5, ge=1)  # median filter of the depth image before Canny
+    smooth_px: int = Field(5, ge=1)  # median filter (3 or 5) of the depth image before Canny
+    smooth_passes: int = Field(2, ge=0)
     min_edge_pixels: int = Field(10, ge=1)  # edge components smaller than this are dropped
     sobel_threshold_m_per_px: float = Field(0.003, gt=0.0)  # baseline: |grad z| above this is an edge
 

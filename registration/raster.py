@@ -92,6 +92,7 @@ def _thinning_kernels() -> list[np.ndarray]:
 
 
 _KERNELS = _thinning_kernels()
+_KULPA_ORTH, _KULPA_DIAG = 0.948, 1.343  # Kulpa (1977), unbiased chain-code length
 
 
 def thin(mask: np.ndarray, max_iterations: int = 500) -> np.ndarray:
@@ -110,12 +111,13 @@ def thin(mask: np.ndarray, max_iterations: int = 500) -> np.ndarray:
 
 def skeleton_length_px(skel: np.ndarray) -> float:
     """Length of a skeleton along its 8-connected links (pixels). A diagonal link is counted only
-    where no orthogonal pair of links already joins its two pixels."""
+    where no orthogonal pair of links already joins its two pixels. Kulpa's weights (0.948 per
+    orthogonal, 1.343 per diagonal link) remove most of the chain code's bias on slanted lines."""
     s = np.asarray(skel) > 0
     n_orth = np.count_nonzero(s[:, :-1] & s[:, 1:]) + np.count_nonzero(s[:-1] & s[1:])
     dr = s[:-1, :-1] & s[1:, 1:] & ~(s[:-1, 1:] | s[1:, :-1])
     dl = s[:-1, 1:] & s[1:, :-1] & ~(s[:-1, :-1] | s[1:, 1:])
-    return float(n_orth + np.sqrt(2.0) * (np.count_nonzero(dr) + np.count_nonzero(dl)))
+    return float(_KULPA_ORTH * n_orth + _KULPA_DIAG * (np.count_nonzero(dr) + np.count_nonzero(dl)))
 
 
 def endpoints(skel: np.ndarray) -> np.ndarray:
