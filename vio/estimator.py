@@ -1,8 +1,11 @@
 """The stereo MSCKF estimator: IMU in, feature frames in, one estimate per frame out.
 
-Per frame: propagate to the frame (IMU clock), clone, decide whether the vehicle is still
-(zero-velocity update) or run the MSCKF update with the features that ended and those
-about to leave the window, marginalise the oldest clone, check health, report.
+Per frame: propagate to the frame (IMU clock), apply a zero-velocity update if the vehicle
+is still, clone, run the MSCKF update with the features that ended and those about to
+leave the window, marginalise the oldest clone, check health, report. While still, only
+one clone per `zupt.still_keyframe_interval_s` is kept (the others are marginalised with
+their observations), so a long stop neither fills the window nor loses the visual
+constraint on rotation and gyro bias.
 """
 
 from __future__ import annotations
@@ -118,11 +121,10 @@ class StereoMsckf:
             and self.zupt.looks_still(frame.disparity_px, frame.n_tracked)
             and self.zupt.try_update(self.state, _inside(interval, t_imu))
         )
-        self.state.augment_clone(t_frame, omega_world, still=still)
+        clone = self.state.augment_clone(t_frame, omega_world, still=still)
+        clone.keyframe = not still or self._still_keyframe_due(t_frame)
         self.features.add_frame(frame)
-        stats = UpdateStats()
-        if not still:
-            stats = self._msckf_update(t_frame)
+        stats = self._msckf_update(t_frame)
         self._marginalize_window()
         timings["update_ms"] = (time.perf_counter() - t0) * 1e3
 
@@ -132,7 +134,8 @@ class StereoMsckf:
             reset_now = True
         est = self._estimate(t_frame, frame, stats, still, reset_now or self._pending_reset, timings)
         self._pending_reset = False
-        if still and len(self.state.clones) >= 2 and self.state.clones[-2].still:
+        # While still, keep one clone per still_keyframe_interval_s: the others add nothing new.
+        if len(self.state.clones) >= 2 and not self.state.clones[-2].keyframe:
             self._drop_clone(len(self.state.clones) - 2)
         self._last_good = self.state.imu.copy()
         self.imu_buffer.discard_before(t_imu - 2 * int(self.options.init.window_s * 1e9))
@@ -216,6 +219,15 @@ class StereoMsckf:
         samples = self.imu_buffer.samples_covering(t_state, t_imu)
         self.propagator.propagate(self.state, samples, t_imu, noise_scale=scale)
         return False
+
+    def _still_keyframe_due(self, t_frame: int) -> bool:
+        """A still clone is kept when it starts a still period or the last kept one is old enough."""
+        prev = self.state.clones[-2] if len(self.state.clones) >= 2 else None
+        if prev is None or not prev.still:
+            return True
+        last_kf = next((c.t_ns for c in reversed(self.state.clones[:-1]) if c.keyframe), None)
+        interval_ns = int(self.options.zupt.still_keyframe_interval_s * 1e9)
+        return last_kf is None or t_frame - last_kf >= interval_ns
 
     def _msckf_update(self, t_frame: int) -> UpdateStats:
         db, state = self.features, self.state

@@ -41,7 +41,7 @@ def evaluate_trajectory(
     """APE (translation, after SE(3) Umeyama alignment unless `align` is False) and RPE.
 
     rpe_unit: "m" (delta in metres travelled), "frames" or "s" (delta in seconds, via frames)."""
-    from evo.core import metrics, sync
+    from evo.core import filters, metrics, sync
     from evo.core.units import Unit
 
     if len(estimate) < 2 or len(groundtruth) < 2:
@@ -76,8 +76,8 @@ def evaluate_trajectory(
         )
         rr.process_data((ref, est))
         rpe_r = float(rr.get_statistic(metrics.StatisticsType.rmse))
-    except metrics.MetricsException:
-        pass  # too short for the chosen delta
+    except (metrics.MetricsException, filters.FilterException):
+        pass  # too short for the chosen delta: RPE stays NaN
     return TrajectoryErrors(
         ape_rmse_m=float(st["rmse"]),
         ape_mean_m=float(st["mean"]),

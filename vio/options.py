@@ -153,10 +153,13 @@ class ZuptOptions(_Options):
     min_features: int = Field(10, ge=0, description="features needed to judge the disparity")
     velocity_sigma_m_s: float = Field(0.01, gt=0, description="noise of the v = 0 pseudo-measurement")
     imu_noise_inflation: float = Field(
-        5.0, gt=0, description="factor on the IMU noise of the still-IMU measurements (vibration)"
+        10.0, gt=0, description="factor on the IMU noise of the still-IMU measurements (rotor vibration)"
     )
     chi2_quantile: float = Field(0.99, gt=0, lt=1, description="gate that decides whether the IMU agrees")
     max_velocity_m_s: float = Field(0.1, gt=0, description="estimated speed above which no ZUPT is tried")
+    still_keyframe_interval_s: float = Field(
+        0.5, gt=0, description="while still, one clone per this interval stays in the window"
+    )
 
 
 class HealthOptions(_Options):

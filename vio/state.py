@@ -79,6 +79,7 @@ class Clone:
     R_world_imu_fej: np.ndarray
     p_imu_in_world_fej: np.ndarray
     still: bool = False  # taken while a zero-velocity update held
+    keyframe: bool = True  # False for a still clone that may be dropped for the next still one
 
 
 class State:

@@ -9,7 +9,8 @@ its biases plus gravity, and the velocity must be zero:
 
 (g_up = (0, 0, g); the yaw direction g_up is in the null space of H_theta, so a ZUPT
 never makes yaw observable). A frame counts as still when the median feature motion is
-small and this measurement passes a chi-square test; only then is it applied.
+small, the estimated speed is low and the IMU rows of this measurement pass a chi-square
+test; only then is it applied.
 """
 
 from __future__ import annotations
@@ -32,9 +33,10 @@ class StillMeasurement:
     r: np.ndarray  # (9,)
     noise_var: np.ndarray  # (9,)
 
-    def mahalanobis_sq(self, P: np.ndarray) -> float:
-        S = self.H @ P @ self.H.T + np.diag(self.noise_var)
-        return float(self.r @ np.linalg.solve(S, self.r))
+    def mahalanobis_sq(self, P: np.ndarray, rows: slice = slice(None)) -> float:
+        H, r = self.H[rows], self.r[rows]
+        S = H @ P @ H.T + np.diag(self.noise_var[rows])
+        return float(r @ np.linalg.solve(S, r))
 
 
 def still_measurement(
@@ -97,7 +99,8 @@ class ZuptUpdater:
             imu_noise_inflation=o.imu_noise_inflation,
             velocity_sigma_m_s=o.velocity_sigma_m_s,
         )
-        if m.mahalanobis_sq(state.P) > chi2_threshold(len(m.r), o.chi2_quantile):
+        # Gate on the IMU rows only: a velocity estimate that is off is what the update should fix.
+        if m.mahalanobis_sq(state.P, slice(0, 6)) > chi2_threshold(6, o.chi2_quantile):
             return False
         ekf_update(state, m.H, m.r, m.noise_var)
         return True
