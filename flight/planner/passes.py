@@ -160,7 +160,7 @@ def offset_loop(
     ends = np.roll(xy, -1, axis=0) + r * normals
     for i in range(n):
         prev = (i - 1) % n
-        turn = float(np.cross(dirs[prev], dirs[i]))
+        turn = float(dirs[prev][0] * dirs[i][1] - dirs[prev][1] * dirs[i][0])
         vertex = xy[i]
         if turn > 1e-9:  # convex corner: arc from normal prev to normal i around the vertex
             a0 = np.arctan2(normals[prev][1], normals[prev][0])
