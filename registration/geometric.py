@@ -100,8 +100,8 @@ def detect_depth_edges(depth_m: np.ndarray, cfg: GeometricConfig | None = None, 
             if not np.any(g):
                 continue
             g = g / np.linalg.norm(g)
-            a = (int(round(x - off * g[0])), int(round(y - off * g[1])))
-            b = (int(round(x + off * g[0])), int(round(y + off * g[1])))
+            a = (round(x - off * g[0]), round(y - off * g[1]))
+            b = (round(x + off * g[0]), round(y + off * g[1]))
             if not all(0 <= p[0] < w and 0 <= p[1] < h and valid[p[1], p[0]] for p in (a, b)):
                 continue
             ra, rb = _grow(depth, valid, a, cfg), _grow(depth, valid, b, cfg)

@@ -37,7 +37,7 @@ def test_geometric_beats_sobel_precision():
 
 
 def test_thresholds_are_configurable():
-    depth, truth = _scene(0)
+    depth, _ = _scene(0)
     strict = detect_depth_edges(depth, GeometricConfig(step_m=0.02))  # above the 12 mm step
     assert not strict.mask.any()
     no_slit_removal = detect_depth_edges(depth, GeometricConfig(slit_max_width_px=0))
