@@ -95,7 +95,7 @@ def test_bad_inputs_name_the_file(tmp_path, scan_log):
     log_dir, tum = scan_log
     bad = tmp_path / "detections.jsonl"
     bad.write_text('{"t_ns": 1, "camera": "cam0"}\n{"broken\n')
-    with pytest.raises(ValueError, match="detections.jsonl"):
+    with pytest.raises(ValueError, match=r"detections\.jsonl"):
         register(log_dir, tum, bad)
     far = tmp_path / "far.tum"
     far.write_text("1.0 0 0 0 0 0 0 1\n2.0 0 0 0 0 0 0 1\n")
