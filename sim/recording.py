@@ -20,7 +20,10 @@ from __future__ import annotations
 
 import json
 import logging
+import queue
+import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -51,6 +54,9 @@ class RecorderConfig(BaseModel):
     telemetry_rate_hz: float = Field(10.0, gt=0)
     render_threads: int = Field(2, ge=1)
     png_compression: int = Field(1, ge=0, le=9)
+    # Render frames in a background thread so the physics loop (and its MAVLink link) keeps its pace
+    # when rendering is slower than real time; close() waits for the queued frames.
+    async_render: bool = True
 
 
 class FlightRecorder:
@@ -102,6 +108,13 @@ class FlightRecorder:
         self.imu_samples = 0
         self.skipped_snapshots = 0
         self._closed = False
+        self._queue: queue.Queue | None = None
+        self._worker: threading.Thread | None = None
+        self._worker_error: BaseException | None = None
+        if self.renderer is not None and c.async_render:
+            self._queue = queue.Queue()
+            self._worker = threading.Thread(target=self._render_loop, name="flight-recorder-render", daemon=True)
+            self._worker.start()
 
     # -------------------------------------------------------------- listener
     def __call__(self, snapshot: SimSnapshot) -> None:
@@ -155,7 +168,33 @@ class FlightRecorder:
                 self.writer.write_telemetry(self._telemetry(snap, t_ns))
 
     def _frame(self, head, t_ns: int) -> None:
-        views = self.renderer.render(head.T_world_head(), head.v_world, head.omega_world)
+        if self._worker_error is not None:
+            raise RuntimeError(f"{self.root}: frame rendering failed") from self._worker_error
+        job = (t_ns, head.T_world_head(), head.v_world.copy(), head.omega_world.copy())
+        if self._queue is not None:
+            self._queue.put(job)
+        else:
+            self._render_frame(*job)
+
+    @property
+    def frames_pending(self) -> int:
+        return self._queue.qsize() if self._queue is not None else 0
+
+    def _render_loop(self) -> None:
+        while True:
+            job = self._queue.get()
+            if job is None:
+                return
+            try:
+                self._render_frame(*job)
+            except BaseException as exc:  # surfaced on the next frame and by close()
+                self._worker_error = exc
+                log.exception("%s: rendering the frame at t_ns=%d failed", self.root, job[0])
+                return
+
+    def _render_frame(self, t_ns: int, T_world_head: np.ndarray, v_world: np.ndarray,
+                      omega_world: np.ndarray) -> None:
+        views = self.renderer.render(T_world_head, v_world, omega_world)
         truth = [c for c in self.config.truth_cameras if c in views]
         self.writer.write_frame(t_ns, {n: v.image for n, v in views.items()},
                                 depth_m={n: views[n].depth_m for n in truth},
@@ -197,18 +236,41 @@ class FlightRecorder:
     def duration_s(self) -> float:
         return 0.0 if self._prev is None or self._t0 is None else (self._prev.t_ns - self._t0) * 1e-9
 
-    def close(self) -> None:
+    def wait_frames(self, progress: Callable[[int, int], None] | None = None) -> None:
+        """Block until every queued frame is rendered and written; `progress(done, total)` meanwhile."""
+        if self._queue is None or self._worker is None:
+            return
+        total = self.frames + self._queue.qsize()
+        while self._worker.is_alive() and (self._queue.qsize() or self.frames < total):
+            if progress is not None:
+                progress(self.frames, total)
+            time.sleep(0.2)
+            if self._worker_error is not None:
+                break
+        if progress is not None:
+            progress(self.frames, total)
+
+    def close(self, progress: Callable[[int, int], None] | None = None) -> None:
+        """Finish the log: render what is queued, write the closing meta.yaml entries."""
         if self._closed:
             return
         self._closed = True
+        if self._queue is not None and self._worker is not None:
+            self.wait_frames(progress)
+            self._queue.put(None)
+            self._worker.join()
         extra = {"complete": True, "duration_s": round(self.duration_s, 3), "frames": self.frames,
                  "imu_samples": self.imu_samples, "skipped_snapshots": self.skipped_snapshots}
         if self.renderer is not None:
             tm = self.renderer.timings
             extra["render_s_per_pair"] = round((tm.cast_s + tm.shade_s + tm.sensor_s) / max(tm.frames, 1), 4)
             self.renderer.close()
+        if self._worker_error is not None:
+            extra["render_error"] = repr(self._worker_error)
         self.writer.update_meta(**extra)
         self.writer.close()
+        if self._worker_error is not None:
+            raise RuntimeError(f"{self.root}: frame rendering failed") from self._worker_error
 
     def __enter__(self) -> FlightRecorder:
         return self

@@ -45,6 +45,7 @@ from sim.world.texture import (
 log = logging.getLogger(__name__)
 
 _SKY_MASK_ELEVATION_RAD = np.deg2rad(10.0)  # GNSS elevation mask for sky visibility
+_ANTENNA_HEIGHT_M = 0.05
 # Relative chance per m^2 that a defect lies on an element of this kind (piers, caps and girders
 # take the most water and load; the abutments' large faces would otherwise get most defects).
 _DEFECT_WEIGHT = {"pier": 2.0, "pier_cap": 2.5, "girder": 1.5, "deck": 1.0, "abutment": 0.4}
@@ -437,7 +438,8 @@ class BridgeWorld:
         if any(el.contains(p)[0] for el in self.elements):
             return 0.0
         dirs = self._sky_dirs
-        t, _ = self.cast(np.tile(p, (len(dirs), 1)), dirs)
+        # From just above the point (an antenna on the vehicle), so a vehicle on the ground sees the sky.
+        t, _ = self.cast(np.tile(p + [0.0, 0.0, _ANTENNA_HEIGHT_M], (len(dirs), 1)), dirs)
         return float(np.mean(~np.isfinite(t)))
 
     @cached_property
