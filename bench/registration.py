@@ -18,7 +18,10 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+# This script's folder must not shadow the `registration` package; the scan helpers sit beside it.
+_HERE = Path(__file__).resolve().parent
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
+sys.path.append(str(_HERE))
 
 from registration_scans import FaceScan, write_scan_log
 
