@@ -21,9 +21,14 @@ from rich.table import Table
 # This script's folder must not shadow the `registration` package; the scan helpers sit beside it.
 _HERE = Path(__file__).resolve().parent
 sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
-sys.path.append(str(_HERE))
 
-from registration_scans import FaceScan, write_scan_log
+import importlib.util  # noqa: E402
+
+_spec = importlib.util.spec_from_file_location("registration_scans", _HERE / "registration_scans.py")
+_scans = importlib.util.module_from_spec(_spec)
+sys.modules["registration_scans"] = _scans  # dataclasses look their module up
+_spec.loader.exec_module(_scans)
+FaceScan, write_scan_log = _scans.FaceScan, _scans.write_scan_log
 
 
 def map_rms_m(result, world) -> float:
