@@ -6,16 +6,19 @@ use them directly (`gtsam.noiseModel.Gaussian.Covariance(cov)`):
     T_true = T_hat * Exp(xi),  xi = [omega_body (rad), v_body (m)]   (rotation first, body frame)
 
 `cov_pose` is the covariance of the current pose `T_world_imu` in that convention.
+
 `cov_rel` is the covariance of the relative motion `T_prev_cur = T_world_prev^-1 T_world_cur`
 from the previous estimate to this one (same convention, perturbing `T_prev_cur` on the
-right): it comes from the filter's joint covariance of both clones, so the correlation
-between the two poses is accounted for; use it for a `BetweenFactorPose3(prev, cur,
-T_prev_cur, noise)`. Over a longer span (keyframe to keyframe), chain the per-frame
-relative motions: compose the poses and propagate the covariances with the adjoint
-(`Pose3.compose` Jacobians), treating consecutive increments as independent.
-`cov_pose_world` is the filter's native covariance of [dtheta_world, dp_world]
-(state.py). After a reset (`reset` True) there is no relative motion to the previous
-estimate (`T_prev_cur` and `cov_rel` are None).
+right). It comes from the filter's joint estimate of both clones at this frame, so the
+correlation of the two poses is accounted for (and `T_prev_cur` uses the previous pose as
+re-estimated now: it can differ slightly from the two reported poses). Use it for a
+`BetweenFactorPose3(prev, cur, T_prev_cur, noise)`. Over a longer span (keyframe to
+keyframe), chain the per-frame relative motions: compose the poses and propagate the
+covariances with the `Pose3.compose` Jacobians, treating the increments as independent.
+
+`cov_pose_world` is the filter's native covariance of [dtheta_world, dp_world] (state.py).
+After a reset (`reset` True) there is no relative motion to the previous estimate
+(`T_prev_cur` and `cov_rel` are None).
 """
 
 from __future__ import annotations

@@ -57,6 +57,7 @@ class StereoMsckf:
         self._last_good: ImuState | None = None
         self._pending_reset = False
         self._waiting_warned = False
+        self._last_gap_warned: int | None = None
         self.frame_period_ns = int(1e9 / rig.rate_hz) if rig.rate_hz > 0 else 50_000_000
 
     # ------------------------------------------------------------------ input
@@ -95,6 +96,15 @@ class StereoMsckf:
                 "no_imu_for_frame",
                 t_frame,
                 f"no IMU data up to this frame (latest IMU sample {latest}); frame skipped",
+            )
+            return None
+        prev_t, next_t = self.imu_buffer.bracket(t_imu)
+        bridged_ns = self.options.propagation.max_bridged_gap_s * 1e9
+        if prev_t is None or (next_t is not None and next_t - prev_t > bridged_ns):
+            self.warnings.add(
+                "frame_in_imu_gap",
+                t_frame,
+                f"no IMU data around this frame ({prev_t} .. {next_t}); frame skipped",
             )
             return None
         if self._last_frame_t is not None:
@@ -205,16 +215,20 @@ class StereoMsckf:
             self.state.imu.p_imu_in_world = self.state.imu.p_imu_in_world + self.state.imu.v_imu_in_world * dt
             self.state.imu.t_ns = t_imu
             self._reset(
-                t_frame, f"IMU gap of {gap_s:.3f} s from t_ns={gap_at} is too long to bridge; filter reset"
+                t_frame,
+                f"IMU gap of {gap_s:.3f} s from t_ns={gap_at} is too long to bridge; filter reset",
+                keep_velocity=True,
             )
             return True
         scale = 1.0
         if gap_s > p.max_imu_gap_s:
-            self.warnings.add(
-                "imu_gap",
-                gap_at,
-                f"IMU gap of {gap_s:.3f} s bridged by interpolation (noise x{p.gap_noise_inflation:g})",
-            )
+            if gap_at != self._last_gap_warned:  # once per gap, not for every frame across it
+                self._last_gap_warned = gap_at
+                self.warnings.add(
+                    "imu_gap",
+                    gap_at,
+                    f"IMU gap of {gap_s:.3f} s bridged by interpolation (noise x{p.gap_noise_inflation:g})",
+                )
             scale = p.gap_noise_inflation
         samples = self.imu_buffer.samples_covering(t_state, t_imu)
         self.propagator.propagate(self.state, samples, t_imu, noise_scale=scale)
@@ -250,27 +264,37 @@ class StereoMsckf:
         clone = self.state.marginalize_clone(i)
         self.features.remove_observations_at(clone.t_ns)
 
-    def _reset(self, t_frame: int, message: str) -> None:
-        """Restart from the current (or else the last healthy) estimate with wide uncertainty.
+    def _reset(self, t_frame: int, message: str, *, keep_velocity: bool = False) -> None:
+        """Restart from the current pose with wide uncertainty; clones and feature tracks are dropped.
 
-        Clones and feature tracks are dropped; the next estimate is flagged `reset`."""
-        h = self.options.health
+        After a divergence the velocity (and any bias that ran away) cannot be trusted: they
+        restart at zero with wide priors and the stereo updates re-estimate them. After an
+        IMU gap the velocity before the gap is kept as the best guess. The next estimate is
+        flagged `reset`."""
+        h, init = self.options.health, self.options.init
         self.warnings.add("filter_reset", t_frame, message)
         current = self.state.imu
-        speed = float(np.linalg.norm(current.v_imu_in_world)) if current.is_finite() else np.inf
-        base = current if speed <= h.max_speed_m_s else self._last_good
+        finite = np.all(np.isfinite(current.R_world_imu)) and np.all(np.isfinite(current.p_imu_in_world))
+        base = current if finite else self._last_good
         if base is None:
             self.state = None  # nothing trustworthy left: initialise again
             self._first_frame_t = t_frame
             return
         imu = base.copy()
         imu.t_ns = current.t_ns
+        speed = float(np.linalg.norm(imu.v_imu_in_world))
+        if not keep_velocity or not np.isfinite(speed) or speed > h.max_speed_m_s:
+            imu.v_imu_in_world = np.zeros(3)
+        if not np.all(np.abs(imu.gyro_bias_rad_s) < 3 * init.sigma_gyro_bias_rad_s):
+            imu.gyro_bias_rad_s = np.zeros(3)
+        if not np.all(np.abs(imu.accel_bias_m_s2) < 3 * init.sigma_accel_bias_m_s2):
+            imu.accel_bias_m_s2 = np.zeros(3)
         sig = np.zeros(IMU_DIM)
         sig[TH] = h.reset_sigma_rotation_rad
         sig[POS] = h.reset_sigma_position_m
         sig[VEL] = h.reset_sigma_velocity_m_s
-        sig[9:12] = self.options.init.sigma_gyro_bias_rad_s
-        sig[12:15] = self.options.init.sigma_accel_bias_m_s2
+        sig[9:12] = init.sigma_gyro_bias_rad_s
+        sig[12:15] = init.sigma_accel_bias_m_s2
         self.state.imu = imu
         self.state.reset_covariance_to(np.diag(sig**2))
         self._prev_imu_t = imu.t_ns

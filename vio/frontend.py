@@ -63,6 +63,10 @@ class StereoTracker:
         self, t_ns: int, left: np.ndarray, right: np.ndarray, R_cam_cur_prev: np.ndarray | None = None
     ) -> FrameFeatures:
         """Track into the new stereo frame; `R_cam_cur_prev` rotates previous-cam0 to current-cam0 vectors."""
+        o = self.options
+        t0 = time.perf_counter()
+        if o.histogram_equalisation:
+            left, right = cv2.equalizeHist(left), cv2.equalizeHist(right)
         # OpenCV's Python binding cannot take prebuilt pyramids, so KLT gets the images.
         t1 = time.perf_counter()
         tracks, disparity, n_tracked = self._track_temporal(left, R_cam_cur_prev)
@@ -74,6 +78,7 @@ class StereoTracker:
         self._prev_img = left
         self._tracks = tracks
         self.timings_ms = {
+            "equalise_ms": (t1 - t0) * 1e3,
             "temporal_ms": (t2 - t1) * 1e3,
             "detect_ms": (t3 - t2) * 1e3,
             "stereo_ms": (t4 - t3) * 1e3,

@@ -13,9 +13,11 @@ class HealthMonitor:
     def __init__(self, options: HealthOptions):
         self.options = options
         self._rejected_frames = 0
+        self._rejected_features = 0
 
     def reset(self) -> None:
         self._rejected_frames = 0
+        self._rejected_features = 0
 
     def check(self, state: State, stats: UpdateStats | None) -> str | None:
         """None while healthy, else the reason the filter has diverged."""
@@ -28,11 +30,19 @@ class HealthMonitor:
         sigma_p = float(np.sqrt(np.max(np.diag(state.P)[POS])))
         if sigma_p > o.max_position_sigma_m:
             return f"position uncertainty {sigma_p:.1f} m exceeds {o.max_position_sigma_m} m"
-        if stats is not None and stats.candidates >= o.min_features_for_rejection:
-            if stats.used == 0 and stats.gated_out > 0:
+        if stats is not None and stats.candidates > 0:
+            # Features that neither triangulate nor pass the gate: the state no longer explains the images.
+            if stats.used == 0:
                 self._rejected_frames += 1
+                self._rejected_features += stats.candidates
             else:
-                self._rejected_frames = 0
-            if self._rejected_frames >= o.max_rejected_frames:
-                return f"all features rejected by the chi-square gate for {self._rejected_frames} updates"
+                self._rejected_frames = self._rejected_features = 0
+            if (
+                self._rejected_frames >= o.max_rejected_frames
+                and self._rejected_features >= o.min_features_for_rejection
+            ):
+                return (
+                    f"none of {self._rejected_features} features fitted the estimate in "
+                    f"{self._rejected_frames} consecutive updates"
+                )
         return None

@@ -73,6 +73,15 @@ class ImuBuffer:
         sl = slice(i0, i1 + 1)
         return ImuSamples(np.asarray(t[sl], dtype=np.int64), np.asarray(self._w[sl]), np.asarray(self._a[sl]))
 
+    def bracket(self, t_ns: int) -> tuple[int | None, int | None]:
+        """Times of the last sample at or before t_ns and of the first at or after it (None if absent)."""
+        t = self._t
+        i = int(np.searchsorted(t, t_ns, side="right"))
+        before = t[i - 1] if i > 0 else None
+        j = int(np.searchsorted(t, t_ns, side="left"))
+        after = t[j] if j < len(t) else None
+        return before, after
+
     def largest_gap_s(self, t0_ns: int, t1_ns: int) -> tuple[float, int]:
         """Longest spacing between samples covering [t0, t1] (s) and the time it starts (ns)."""
         s = self.samples_covering(t0_ns, t1_ns)

@@ -29,9 +29,12 @@ class FrontEndOptions(_Options):
     gftt_quality: float = Field(0.01, gt=0, description="goodFeaturesToTrack quality level")
     min_distance_px: float = Field(15.0, ge=0, description="minimum spacing of new corners from tracked ones")
     border_px: int = Field(8, ge=0, description="corners closer to the border are not used")
-    klt_window_px: int = Field(21, gt=2)
+    histogram_equalisation: bool = Field(
+        True, description="equalise both images first (left/right gains differ; KLT compares raw patches)"
+    )
+    klt_window_px: int = Field(15, gt=2)
     klt_pyramid_levels: int = Field(3, ge=0)
-    klt_max_iterations: int = Field(30, gt=0)
+    klt_max_iterations: int = Field(20, gt=0)
     klt_epsilon: float = Field(0.01, gt=0)
     klt_max_error: float = Field(30.0, gt=0, description="largest KLT patch error accepted")
     klt_backward_check_px: float = Field(
@@ -168,10 +171,14 @@ class HealthOptions(_Options):
     max_speed_m_s: float = Field(40.0, gt=0)
     max_position_sigma_m: float = Field(50.0, gt=0)
     max_rejected_frames: int = Field(
-        15, gt=0, description="consecutive frames whose features all fail the gate before a reset"
+        10,
+        gt=0,
+        description="consecutive updates in which no feature fits (triangulation or gate) before a reset",
     )
-    min_features_for_rejection: int = Field(20, gt=0, description="frames with fewer features do not count")
-    reset_sigma_velocity_m_s: float = Field(1.0, gt=0)
+    min_features_for_rejection: int = Field(
+        10, gt=0, description="updates with fewer candidates do not count"
+    )
+    reset_sigma_velocity_m_s: float = Field(2.0, gt=0, description="velocity prior after a reset")
     reset_sigma_position_m: float = Field(0.05, gt=0)
     reset_sigma_rotation_rad: float = Field(0.02, gt=0)
 

@@ -58,6 +58,12 @@ def copy_log(
 
 
 @pytest.fixture(scope="session")
+def log_copier():
+    """`copy_log` (above) for the tests: altered copies of a log written with FlightLogWriter."""
+    return copy_log
+
+
+@pytest.fixture(scope="session")
 def euroc_short(euroc_micro: Path, tmp_path_factory) -> Path:
     """The first 40 stereo frames (2 s) of EuRoC micro, written with FlightLogWriter."""
     return copy_log(euroc_micro, tmp_path_factory.mktemp("euroc_short") / "log", n_frames=40)
