@@ -62,30 +62,52 @@ class RecorderConfig(BaseModel):
 class FlightRecorder:
     """Records a simulated flight of `world` into `log_dir` (see the module docstring)."""
 
-    def __init__(self, world: BridgeWorld, log_dir: Path | str, config: RecorderConfig | None = None, *,
-                 mission_plan: str | Path | dict | None = None, meta: dict | None = None):
+    def __init__(
+        self,
+        world: BridgeWorld,
+        log_dir: Path | str,
+        config: RecorderConfig | None = None,
+        *,
+        mission_plan: str | Path | dict | None = None,
+        meta: dict | None = None,
+    ):
         self.world = world
         self.config = config or RecorderConfig()
         self.root = Path(log_dir)
         c = self.config
         self.imu = ImuModel(c.imu, seed=c.seed)
-        self.renderer = StereoRenderer(world, c.stereo, seed=c.seed, threads=c.render_threads) \
-            if c.record_images else None
+        self.renderer = (
+            StereoRenderer(world, c.stereo, seed=c.seed, threads=c.render_threads)
+            if c.record_images
+            else None
+        )
         cams = c.stereo.calibrations()
         from bridgescan import __version__
 
         base_meta = {
-            "software": "bridgescan", "software_version": __version__, "simulator": "bridgescan-sim",
-            "world": world.config.name, "seed": world.config.seed, "sensor_seed": c.seed,
-            "anchor": world.config.anchor.model_dump(), "gravity_m_s2": c.imu.gravity_m_s2,
+            "software": "bridgescan",
+            "software_version": __version__,
+            "simulator": "bridgescan-sim",
+            "world": world.config.name,
+            "seed": world.config.seed,
+            "sensor_seed": c.seed,
+            "anchor": world.config.anchor.model_dump(),
+            "gravity_m_s2": c.imu.gravity_m_s2,
             "body_frame": "sensor head IMU (gimbal pivot), x along the optical axes, y left, z up",
             "world_frame": "local ENU at the take-off point",
-            "head": c.head.model_dump(), "recorder": c.model_dump(mode="json", exclude={"stereo", "imu"}),
-            "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "complete": False,
+            "head": c.head.model_dump(),
+            "recorder": c.model_dump(mode="json", exclude={"stereo", "imu"}),
+            "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+            "complete": False,
         }
         base_meta.update(meta or {})
-        self.writer = FlightLogWriter(self.root, cams if c.record_images else {"cam0": cams["cam0"]},
-                                      c.imu.calibration(), base_meta, png_compression=c.png_compression)
+        self.writer = FlightLogWriter(
+            self.root,
+            cams if c.record_images else {"cam0": cams["cam0"]},
+            c.imu.calibration(),
+            base_meta,
+            png_compression=c.png_compression,
+        )
         if not c.record_images:  # an IMU-only log is still a valid ASL folder with an empty image list
             listing = self.writer.mav0 / "cam0" / "data.csv"
             if not listing.exists():
@@ -113,7 +135,9 @@ class FlightRecorder:
         self._worker_error: BaseException | None = None
         if self.renderer is not None and c.async_render:
             self._queue = queue.Queue()
-            self._worker = threading.Thread(target=self._render_loop, name="flight-recorder-render", daemon=True)
+            self._worker = threading.Thread(
+                target=self._render_loop, name="flight-recorder-render", daemon=True
+            )
             self._worker.start()
 
     # -------------------------------------------------------------- listener
@@ -126,7 +150,9 @@ class FlightRecorder:
         bad = check_snapshot(snapshot)
         if bad is not None:
             self.skipped_snapshots += 1
-            log.warning("%s: snapshot at t_ns=%d has a non-finite %s; not recorded", self.root, snapshot.t_ns, bad)
+            log.warning(
+                "%s: snapshot at t_ns=%d has a non-finite %s; not recorded", self.root, snapshot.t_ns, bad
+            )
             return
         t = int(snapshot.t_ns)
         if self._prev is None:
@@ -134,8 +160,9 @@ class FlightRecorder:
             self._next = dict.fromkeys(self._period, t)
         elif t <= self._prev.t_ns:
             self.skipped_snapshots += 1
-            log.warning("%s: snapshot time %d does not increase (previous %d); skipped", self.root, t,
-                        self._prev.t_ns)
+            log.warning(
+                "%s: snapshot time %d does not increase (previous %d); skipped", self.root, t, self._prev.t_ns
+            )
             return
         while True:
             due = min(self._next.values())
@@ -157,8 +184,9 @@ class FlightRecorder:
                 s = self.imu.sample(head)
                 self.writer.write_imu(t_ns, s.gyro_rad_s, s.accel_m_s2)
                 q = head.R_world_head.as_quat(scalar_first=True)
-                self.writer.write_groundtruth(t_ns, head.p_world, q, head.v_world, s.gyro_bias_rad_s,
-                                              s.accel_bias_m_s2)
+                self.writer.write_groundtruth(
+                    t_ns, head.p_world, q, head.v_world, s.gyro_bias_rad_s, s.accel_bias_m_s2
+                )
                 self.imu_samples += 1
             elif key == "frame" and self.renderer is not None:
                 self._frame(head, t_ns)
@@ -192,13 +220,17 @@ class FlightRecorder:
                 log.exception("%s: rendering the frame at t_ns=%d failed", self.root, job[0])
                 return
 
-    def _render_frame(self, t_ns: int, T_world_head: np.ndarray, v_world: np.ndarray,
-                      omega_world: np.ndarray) -> None:
+    def _render_frame(
+        self, t_ns: int, T_world_head: np.ndarray, v_world: np.ndarray, omega_world: np.ndarray
+    ) -> None:
         views = self.renderer.render(T_world_head, v_world, omega_world)
         truth = [c for c in self.config.truth_cameras if c in views]
-        self.writer.write_frame(t_ns, {n: v.image for n, v in views.items()},
-                                depth_m={n: views[n].depth_m for n in truth},
-                                labels={n: views[n].labels for n in truth})
+        self.writer.write_frame(
+            t_ns,
+            {n: v.image for n, v in views.items()},
+            depth_m={n: views[n].depth_m for n in truth},
+            labels={n: views[n].labels for n in truth},
+        )
         self.frames += 1
 
     def _telemetry(self, snap: SimSnapshot, t_ns: int) -> TelemetryRecord:
@@ -211,13 +243,26 @@ class FlightRecorder:
             a = self.world.config.anchor
             lat, lon, alt = pymap3d.enu2geodetic(*v.p_world, a.lat_deg, a.lon_deg, a.alt_m)
         return TelemetryRecord(
-            timestamp=t_ns, lat_deg=float(lat), lon_deg=float(lon), alt_amsl_m=float(alt),
-            x_enu_m=float(v.p_world[0]), y_enu_m=float(v.p_world[1]), z_enu_m=float(v.p_world[2]),
-            vx_enu_m_s=float(v.v_world[0]), vy_enu_m_s=float(v.v_world[1]), vz_enu_m_s=float(v.v_world[2]),
-            roll_rad=float(roll), pitch_rad=float(-pitch_flu), yaw_enu_rad=float(yaw),
-            battery_voltage_v=float(ap.battery_voltage_v), battery_remaining_pct=float(ap.battery_remaining_pct),
-            mode=str(ap.mode), armed=int(bool(ap.armed)), gps_fix_type=int(ap.gps_fix_type),
-            satellites=int(ap.satellites), mission_seq=int(ap.mission_seq),
+            timestamp=t_ns,
+            lat_deg=float(lat),
+            lon_deg=float(lon),
+            alt_amsl_m=float(alt),
+            x_enu_m=float(v.p_world[0]),
+            y_enu_m=float(v.p_world[1]),
+            z_enu_m=float(v.p_world[2]),
+            vx_enu_m_s=float(v.v_world[0]),
+            vy_enu_m_s=float(v.v_world[1]),
+            vz_enu_m_s=float(v.v_world[2]),
+            roll_rad=float(roll),
+            pitch_rad=float(-pitch_flu),
+            yaw_enu_rad=float(yaw),
+            battery_voltage_v=float(ap.battery_voltage_v),
+            battery_remaining_pct=float(ap.battery_remaining_pct),
+            mode=str(ap.mode),
+            armed=int(bool(ap.armed)),
+            gps_fix_type=int(ap.gps_fix_type),
+            satellites=int(ap.satellites),
+            mission_seq=int(ap.mission_seq),
         )
 
     # ----------------------------------------------------------------- other
@@ -259,8 +304,13 @@ class FlightRecorder:
             self.wait_frames(progress)
             self._queue.put(None)
             self._worker.join()
-        extra = {"complete": True, "duration_s": round(self.duration_s, 3), "frames": self.frames,
-                 "imu_samples": self.imu_samples, "skipped_snapshots": self.skipped_snapshots}
+        extra = {
+            "complete": True,
+            "duration_s": round(self.duration_s, 3),
+            "frames": self.frames,
+            "imu_samples": self.imu_samples,
+            "skipped_snapshots": self.skipped_snapshots,
+        }
         if self.renderer is not None:
             tm = self.renderer.timings
             extra["render_s_per_pair"] = round((tm.cast_s + tm.shade_s + tm.sensor_s) / max(tm.frames, 1), 4)

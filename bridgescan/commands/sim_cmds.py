@@ -4,6 +4,7 @@ MAVLink, and record the flight log (stereo, IMU, ground truth, telemetry, defect
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Annotated
 
 import typer
 
@@ -13,12 +14,12 @@ def register(app: typer.Typer) -> None:
 
 
 def simulate(
-    out: Path = typer.Option(..., "--out", help="log folder to create (EuRoC/ASL: mav0/ inside, plan/ beside it)"),
-    seed: int = typer.Option(0, "--seed", help="world and simulator seed (0: the default bridge)"),
-    world_file: Path | None = typer.Option(None, "--world", help="world YAML (sim.world.WorldConfig) instead"),
-    sortie: int | None = typer.Option(None, "--sortie", help="fly only this sortie of the plan (1-based)"),
-    speedup: float = typer.Option(1.0, "--speedup", help="simulated time per wall second (physics pacing)"),
-    images: bool = typer.Option(True, "--images/--no-images", help="render the stereo camera"),
+    out: Annotated[Path, typer.Option("--out", help="log folder to create (mav0/ inside, plan/ beside it)")],
+    seed: Annotated[int, typer.Option(help="world and simulator seed (0: the default bridge)")] = 0,
+    world_file: Annotated[Path | None, typer.Option("--world", help="world YAML (WorldConfig)")] = None,
+    sortie: Annotated[int | None, typer.Option(help="fly only this sortie of the plan (1-based)")] = None,
+    speedup: Annotated[float, typer.Option(help="simulated seconds per wall second (physics pacing)")] = 1.0,
+    images: Annotated[bool, typer.Option("--images/--no-images", help="render the stereo camera")] = True,
 ) -> None:
     """Plan a default inspection, fly it in the SITL over MAVLink, and write the flight log."""
     from rich.console import Console
@@ -38,9 +39,11 @@ def simulate(
             raise typer.Exit(2) from exc
         world = BridgeWorld(cfg)
     truth = world.defects_truth()
-    console.print(f"world '{cfg.name}' seed {cfg.seed}: {len(world.elements)} elements, "
-                  f"{len(truth.of_kind('crack'))} cracks, {len(truth.of_kind('spalling'))} spalls, "
-                  f"{len(truth.distractors)} distractors")
+    console.print(
+        f"world '{cfg.name}' seed {cfg.seed}: {len(world.elements)} elements, "
+        f"{len(truth.of_kind('crack'))} cracks, {len(truth.of_kind('spalling'))} spalls, "
+        f"{len(truth.distractors)} distractors"
+    )
 
     from flight import FlightConfig, PlanningError, plan_inspection, sim_stereo_camera, structure_from_dict
     from flight.link import MissionRunner, VehicleLink, load_sorties
@@ -58,8 +61,10 @@ def simulate(
     for w in plan.warnings:
         console.print(f"[yellow]planner:[/] {w}")
     sorties = load_sorties(plan_dir / "mission.plan", only=sortie)
-    console.print(f"plan: {len(plan.sorties)} sortie(s), {plan.time_s / 60:.1f} min in all; flying "
-                  f"{'sortie ' + str(sortie) if sortie else 'all'}")
+    console.print(
+        f"plan: {len(plan.sorties)} sortie(s), {plan.time_s / 60:.1f} min in all; flying "
+        f"{'sortie ' + str(sortie) if sortie else 'all'}"
+    )
 
     from sim.clock import ClockConfig, ClockMode
     from sim.config import SimConfig
@@ -68,32 +73,59 @@ def simulate(
 
     a = cfg.anchor
     sim_cfg = SimConfig(seed=cfg.seed)
-    sim_cfg = sim_cfg.model_copy(update={
-        "origin": sim_cfg.origin.model_copy(update={"lat_deg": a.lat_deg, "lon_deg": a.lon_deg, "alt_m": a.alt_m}),
-        "clock": ClockConfig(mode=ClockMode.LOCKSTEP, speedup=speedup),
-        "mavlink": sim_cfg.mavlink.model_copy(update={"port": 0}),
-    })
-    recorder = FlightRecorder(world, out, RecorderConfig(seed=cfg.seed, record_images=images),
-                              mission_plan=Path(sorties[0][0]),
-                              meta={"sim_seed": sim_cfg.seed, "clock": "lockstep", "planned_sorties": len(plan.sorties),
-                                    "flown_sorties": [Path(p).name for p, _ in sorties]})
+    sim_cfg = sim_cfg.model_copy(
+        update={
+            "origin": sim_cfg.origin.model_copy(
+                update={"lat_deg": a.lat_deg, "lon_deg": a.lon_deg, "alt_m": a.alt_m}
+            ),
+            "clock": ClockConfig(mode=ClockMode.LOCKSTEP, speedup=speedup),
+            "mavlink": sim_cfg.mavlink.model_copy(update={"port": 0}),
+        }
+    )
+    recorder = FlightRecorder(
+        world,
+        out,
+        RecorderConfig(seed=cfg.seed, record_images=images),
+        mission_plan=Path(sorties[0][0]),
+        meta={
+            "sim_seed": sim_cfg.seed,
+            "clock": "lockstep",
+            "planned_sorties": len(plan.sorties),
+            "flown_sorties": [Path(p).name for p, _ in sorties],
+        },
+    )
     report = None
     try:
         with Sitl(sim_cfg, listeners=(recorder,), sky_visibility=world.sky_visibility) as sitl:
             link = VehicleLink.connect(f"udpout:{sitl.host}:{sitl.port}", flight_cfg.link)
             try:
-                report = MissionRunner(link, sorties, structure, flight_cfg, log_dir=plan_dir / "flight",
-                                       console=console, live=False).run()
+                report = MissionRunner(
+                    link,
+                    sorties,
+                    structure,
+                    flight_cfg,
+                    log_dir=plan_dir / "flight",
+                    console=console,
+                    live=False,
+                ).run()
             finally:
                 link.close()
     finally:
-        with Progress(TextColumn("rendering frames"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
-                      TimeRemainingColumn(), console=console, transient=True) as prog:
+        with Progress(
+            TextColumn("rendering frames"),
+            BarColumn(),
+            TextColumn("{task.completed}/{task.total}"),
+            TimeRemainingColumn(),
+            console=console,
+            transient=True,
+        ) as prog:
             task = prog.add_task("render", total=None)
             recorder.close(lambda done, total: prog.update(task, completed=done, total=total))
     if report is not None:
         console.print(report.table())
-    console.print(f"flight log: {out} ({recorder.frames} stereo frames, {recorder.imu_samples} IMU samples, "
-                  f"{recorder.duration_s:.0f} s)")
+    console.print(
+        f"flight log: {out} ({recorder.frames} stereo frames, {recorder.imu_samples} IMU samples, "
+        f"{recorder.duration_s:.0f} s)"
+    )
     if report is None or not report.ok:
         raise typer.Exit(1)

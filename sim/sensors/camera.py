@@ -35,7 +35,9 @@ class ExposureConfig(_Model):
     exposure_s: tuple[float, float] = (2e-5, 0.008)  # limits of the exposure time
     gain: tuple[float, float] = (1.0, 4.0)
     fixed_exposure_s: float = 0.003  # when auto is off
-    dn_per_radiance_s: float = 60000.0  # DN at gain 1 per (radiance x second); radiance of sunlit concrete ~0.5
+    dn_per_radiance_s: float = (
+        60000.0  # DN at gain 1 per (radiance x second); radiance of sunlit concrete ~0.5
+    )
     adapt_rate: float = Field(0.5, gt=0.0, le=1.0)  # fraction of the log-exposure error corrected per frame
     full_well_e: float = Field(6000.0, gt=0)  # electrons at 255 DN, gain 1
     read_noise_e: float = Field(5.0, ge=0)
@@ -48,10 +50,14 @@ class StereoConfig(_Model):
 
     resolution: tuple[int, int] = (752, 480)
     rate_hz: float = Field(20.0, gt=0)
-    cam0: PinholeRadtan = PinholeRadtan(intrinsics=(458.654, 457.296, 367.215, 248.375),
-                                        distortion=(-0.28340811, 0.07395907, 0.00019359, 1.76187114e-05))
-    cam1: PinholeRadtan = PinholeRadtan(intrinsics=(457.587, 456.134, 379.999, 255.238),
-                                        distortion=(-0.28368365, 0.07451284, -0.00010473, -3.55590700e-05))
+    cam0: PinholeRadtan = PinholeRadtan(
+        intrinsics=(458.654, 457.296, 367.215, 248.375),
+        distortion=(-0.28340811, 0.07395907, 0.00019359, 1.76187114e-05),
+    )
+    cam1: PinholeRadtan = PinholeRadtan(
+        intrinsics=(457.587, 456.134, 379.999, 255.238),
+        distortion=(-0.28368365, 0.07451284, -0.00010473, -3.55590700e-05),
+    )
     baseline_m: float = Field(0.11, gt=0)
     cam_forward_m: float = 0.03  # optical centres ahead of the head IMU
     cam_up_m: float = 0.01
@@ -65,14 +71,19 @@ class StereoConfig(_Model):
     def calibrations(self) -> dict[str, CameraCalibration]:
         """cam0 (left) and cam1 (right) with T_BS = T_head_cam."""
         out = {}
-        for name, cam, side, mis in (("cam0", self.cam0, 1.0, self.cam0_misalignment_rad),
-                                     ("cam1", self.cam1, -1.0, self.cam1_misalignment_rad)):
+        for name, cam, side, mis in (
+            ("cam0", self.cam0, 1.0, self.cam0_misalignment_rad),
+            ("cam1", self.cam1, -1.0, self.cam1_misalignment_rad),
+        ):
             T = np.eye(4)
             T[:3, :3] = R_HEAD_CAM_NOMINAL @ Rotation.from_rotvec(mis).as_matrix()
             T[:3, 3] = [self.cam_forward_m, side * self.baseline_m / 2, self.cam_up_m]
             out[name] = CameraCalibration(
-                T_body_cam=T, resolution=tuple(self.resolution), intrinsics=cam.intrinsics,
-                distortion_coefficients=cam.distortion, rate_hz=self.rate_hz,
+                T_body_cam=T,
+                resolution=tuple(self.resolution),
+                intrinsics=cam.intrinsics,
+                distortion_coefficients=cam.distortion,
+                rate_hz=self.rate_hz,
                 comment=f"bridgescan simulated {'left' if side > 0 else 'right'} camera, global shutter",
             )
         return out

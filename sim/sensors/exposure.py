@@ -53,9 +53,11 @@ class SensorResponse:
         signal = radiance * np.float32(self.scale) * vignetting
         if c.noise:
             e_per_dn = c.full_well_e / 255.0 / self.gain
-            var = np.maximum(signal, 0.0) / np.float32(e_per_dn) + np.float32((c.read_noise_e / e_per_dn) ** 2)
+            var = np.maximum(signal, 0.0) / np.float32(e_per_dn) + np.float32(
+                (c.read_noise_e / e_per_dn) ** 2
+            )
             n = signal.size
             start = int(self._rng.integers(0, _NOISE_BANK - n)) if n < _NOISE_BANK else 0
-            noise = self._bank[start:start + n].reshape(signal.shape)
+            noise = self._bank[start : start + n].reshape(signal.shape)
             signal = signal + np.sqrt(var) * noise
         return np.clip(np.rint(signal), 0, 255).astype(np.uint8)

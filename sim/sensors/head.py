@@ -103,14 +103,20 @@ def _hermite5(t: float, h: float, x0, v0, a0, x1, v1, a1):
     h11 = -4 * s**3 + 7 * s**4 - 3 * s**5
     h21 = 0.5 * s**3 - s**4 + 0.5 * s**5
     d = [
-        (-30 * s**2 + 60 * s**3 - 30 * s**4) / h, (1 - 18 * s**2 + 32 * s**3 - 15 * s**4) / h,
-        (s - 4.5 * s**2 + 6 * s**3 - 2.5 * s**4) / h, (30 * s**2 - 60 * s**3 + 30 * s**4) / h,
-        (-12 * s**2 + 28 * s**3 - 15 * s**4) / h, (1.5 * s**2 - 4 * s**3 + 2.5 * s**4) / h,
+        (-30 * s**2 + 60 * s**3 - 30 * s**4) / h,
+        (1 - 18 * s**2 + 32 * s**3 - 15 * s**4) / h,
+        (s - 4.5 * s**2 + 6 * s**3 - 2.5 * s**4) / h,
+        (30 * s**2 - 60 * s**3 + 30 * s**4) / h,
+        (-12 * s**2 + 28 * s**3 - 15 * s**4) / h,
+        (1.5 * s**2 - 4 * s**3 + 2.5 * s**4) / h,
     ]
     dd = [
-        (-60 * s + 180 * s**2 - 120 * s**3) / h**2, (-36 * s + 96 * s**2 - 60 * s**3) / h**2,
-        (1 - 9 * s + 18 * s**2 - 10 * s**3) / h**2, (60 * s - 180 * s**2 + 120 * s**3) / h**2,
-        (-24 * s + 84 * s**2 - 60 * s**3) / h**2, (3 * s - 12 * s**2 + 10 * s**3) / h**2,
+        (-60 * s + 180 * s**2 - 120 * s**3) / h**2,
+        (-36 * s + 96 * s**2 - 60 * s**3) / h**2,
+        (1 - 9 * s + 18 * s**2 - 10 * s**3) / h**2,
+        (60 * s - 180 * s**2 + 120 * s**3) / h**2,
+        (-24 * s + 84 * s**2 - 60 * s**3) / h**2,
+        (3 * s - 12 * s**2 + 10 * s**3) / h**2,
     ]
     coef = [x0, v0 * h, a0 * h * h, x1, v1 * h, a1 * h * h]
     base = [h00, h10, h20, h01, h11, h21]
@@ -132,16 +138,21 @@ def interpolate_snapshot(s0: SimSnapshot, s1: SimSnapshot, t_ns: int) -> SimSnap
     f = t / h
     rots = Rotation.concatenate([a.R_world_body, b.R_world_body])
     R = Slerp([0.0, h], rots)([t])[0]
-    veh = VehicleState(p, v, acc, R, (1 - f) * a.omega_body + f * b.omega_body,
-                       (1 - f) * a.alpha_body + f * b.alpha_body)
+    veh = VehicleState(
+        p, v, acc, R, (1 - f) * a.omega_body + f * b.omega_body, (1 - f) * a.alpha_body + f * b.alpha_body
+    )
     ga, gb = s0.gimbal, s1.gimbal
 
     def cubic(x0, d0, x1, d1):
         s = f
         h00, h10, h01, h11 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, s**3 - s**2
         x = h00 * x0 + h10 * h * d0 + h01 * x1 + h11 * h * d1
-        dx = ((6 * s**2 - 6 * s) * x0 + (3 * s**2 - 4 * s + 1) * h * d0 + (-6 * s**2 + 6 * s) * x1
-              + (3 * s**2 - 2 * s) * h * d1) / h
+        dx = (
+            (6 * s**2 - 6 * s) * x0
+            + (3 * s**2 - 4 * s + 1) * h * d0
+            + (-6 * s**2 + 6 * s) * x1
+            + (3 * s**2 - 2 * s) * h * d1
+        ) / h
         return float(x), float(dx)
 
     pitch, pitch_rate = cubic(ga.pitch_rad, ga.pitch_rate_rad_s, gb.pitch_rad, gb.pitch_rate_rad_s)

@@ -61,8 +61,14 @@ class ImuModel:
         self.gyro_bias = on * self._rng.normal(0.0, c.initial_gyro_bias_std_rad_s, 3)
         self.accel_bias = on * self._rng.normal(0.0, c.initial_accel_bias_std_m_s2, 3)
         dt = 1.0 / c.rate_hz
-        self._sd = on * np.array([c.gyroscope_noise_density / np.sqrt(dt), c.accelerometer_noise_density / np.sqrt(dt),
-                                  c.gyroscope_random_walk * np.sqrt(dt), c.accelerometer_random_walk * np.sqrt(dt)])
+        self._sd = on * np.array(
+            [
+                c.gyroscope_noise_density / np.sqrt(dt),
+                c.accelerometer_noise_density / np.sqrt(dt),
+                c.gyroscope_random_walk * np.sqrt(dt),
+                c.accelerometer_random_walk * np.sqrt(dt),
+            ]
+        )
         self.gravity_world = np.array([0.0, 0.0, -c.gravity_m_s2])
 
     @property

@@ -7,6 +7,7 @@ the exposure time, with the head moving at its current velocity.
 
 from __future__ import annotations
 
+import itertools
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
@@ -39,7 +40,9 @@ class RenderTimings:
 class StereoRenderer:
     """Renders the calibrated stereo pair of the sensor head at a head pose."""
 
-    def __init__(self, world: BridgeWorld, config: StereoConfig | None = None, seed: int = 0, threads: int = 2):
+    def __init__(
+        self, world: BridgeWorld, config: StereoConfig | None = None, seed: int = 0, threads: int = 2
+    ):
         self.world = world
         self.config = config or StereoConfig()
         self.calibrations = self.config.calibrations()
@@ -57,8 +60,12 @@ class StereoRenderer:
             self._pool = None
 
     # ------------------------------------------------------------------ API
-    def render(self, T_world_head: np.ndarray, v_world: np.ndarray | None = None,
-               omega_world: np.ndarray | None = None) -> dict[str, RenderedView]:
+    def render(
+        self,
+        T_world_head: np.ndarray,
+        v_world: np.ndarray | None = None,
+        omega_world: np.ndarray | None = None,
+    ) -> dict[str, RenderedView]:
         """Both cameras at the head pose (4x4). With motion blur on, v_world (m/s) and omega_world (rad/s)
         of the head move it during the exposure."""
         import time
@@ -85,8 +92,9 @@ class StereoRenderer:
         for i, name in enumerate(cams):
             img = self.response.to_dn(rad[i], self.vignetting[name])
             means.append(float(img.mean()))
-            out[name] = RenderedView(img.reshape(h, w), depth[i].reshape(h, w), labels[i].reshape(h, w),
-                                     rad[i].reshape(h, w))
+            out[name] = RenderedView(
+                img.reshape(h, w), depth[i].reshape(h, w), labels[i].reshape(h, w), rad[i].reshape(h, w)
+            )
         self.response.update(float(np.mean(means)))
         self.timings.sensor_s += time.perf_counter() - t1
         self.timings.frames += 1
@@ -108,13 +116,14 @@ class StereoRenderer:
             cx, cy, cz = self.rays[name].dirs_xyz
             d = [cx * R[i, 0] + cy * R[i, 1] + cz * R[i, 2] for i in range(3)]
             for i in range(3):
-                rays[a:a + k, i] = T[i, 3]
-                rays[a:a + k, 3 + i] = d[i]
+                rays[a : a + k, i] = T[i, 3]
+                rays[a : a + k, 3 + i] = d[i]
             spans.append((a, a + k))
             dirs.append(d)
             origins.append(T[:3, 3])
             a += k
-        t_hit, prim = self.world.cast_rays(rays)
+        hits = self.world.cast_rays_full(rays)
+        t_hit, prim, bary, normals = hits["t_hit"], hits["triangle"], hits["barycentric"], hits["normal"]
         t1 = time.perf_counter()
         self.timings.cast_s += t1 - t0
         self.timings.rays += len(t_hit)
@@ -123,16 +132,17 @@ class StereoRenderer:
         lab = np.empty(len(t_hit), dtype=np.uint8)
         jobs = []
         per_cam = max(1, self.threads)
-        for name, (a, b), d, o in zip(cams, spans, dirs, origins, strict=True):
+        for name, (a, b), d in zip(cams, spans, dirs, strict=True):
             bounds = np.linspace(0, b - a, per_cam + 1).astype(int)
-            for lo, hi in zip(bounds[:-1], bounds[1:], strict=True):
-                jobs.append((a, lo, hi, d, o, self.rays[name].pixel_angle_rad))
+            for lo, hi in itertools.pairwise(bounds):
+                jobs.append((a, lo, hi, d, self.rays[name].pixel_angle_rad))
 
         def work(job) -> None:
-            a, lo, hi, d, o, pa = job
+            a, lo, hi, d, pa = job
             s = slice(a + lo, a + hi)
-            rad[s], lab[s] = self.shader.shade(o, d[0][lo:hi], d[1][lo:hi], d[2][lo:hi], t_hit[s], prim[s],
-                                               pa[lo:hi])
+            rad[s], lab[s] = self.shader.shade(
+                d[0][lo:hi], d[1][lo:hi], d[2][lo:hi], t_hit[s], prim[s], bary[s], normals[s], pa[lo:hi]
+            )
 
         if self._pool is not None:
             list(self._pool.map(work, jobs))
@@ -157,7 +167,9 @@ class StereoRenderer:
             return 1
         f = self.calibrations["cam0"].intrinsics[0]
         texp = self.response.exposure_s
-        blur_px = f * texp * (np.linalg.norm(v_world) / float(np.percentile(z, 10)) + np.linalg.norm(omega_world))
+        blur_px = (
+            f * texp * (np.linalg.norm(v_world) / float(np.percentile(z, 10)) + np.linalg.norm(omega_world))
+        )
         return int(np.clip(np.ceil(blur_px), 1, self.config.max_blur_samples))
 
 

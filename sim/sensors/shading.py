@@ -15,21 +15,27 @@ from sim.world import BridgeWorld
 from sim.world.texture import LABEL_MASK, N_LEVELS, RAD_PER_CODE
 
 
-
 class SurfaceShader:
     def __init__(self, world: BridgeWorld):
         self.world = world
         atlas = world.atlas
         faces = world.faces
         inv = np.array([1.0 / world.looks[f.index].texel_m for f in faces])
+        # Level-0 texel coordinates of every triangle's vertices: a hit's are its barycentric blend.
         e_u = np.array([f.e_u for f in faces]) * inv[:, None]
         e_v = np.array([f.e_v for f in faces]) * inv[:, None]
         org = np.array([f.origin for f in faces])
-        # Per face (struct of arrays, np.take-friendly): texel coordinates = A . p + b.
-        self.Au = [np.ascontiguousarray(e_u[:, i], dtype=np.float32) for i in range(3)]
-        self.Av = [np.ascontiguousarray(e_v[:, i], dtype=np.float32) for i in range(3)]
-        self.bu = (-(org * e_u).sum(1)).astype(np.float32)
-        self.bv = (-(org * e_v).sum(1)).astype(np.float32)
+        tf = world.tri_face
+        v = world.vertices[world.triangles]  # (T, 3, 3)
+        rel = v - org[tf][:, None, :]
+        tu = np.einsum("tkc,tc->tk", rel, e_u[tf])
+        tv = np.einsum("tkc,tc->tk", rel, e_v[tf])
+        self.tu0 = tu[:, 0].astype(np.float32)
+        self.tu1 = (tu[:, 1] - tu[:, 0]).astype(np.float32)
+        self.tu2 = (tu[:, 2] - tu[:, 0]).astype(np.float32)
+        self.tv0 = tv[:, 0].astype(np.float32)
+        self.tv1 = (tv[:, 1] - tv[:, 0]).astype(np.float32)
+        self.tv2 = (tv[:, 2] - tv[:, 0]).astype(np.float32)
         self.inv_texel = inv.astype(np.float32)
         period = np.where([world.looks[f.index].wrap for f in faces], atlas.tile_texels, 1 << 40)
         self.period = period.astype(np.float32)
@@ -42,49 +48,46 @@ class SurfaceShader:
         self.base = atlas.base.reshape(-1)
         self.wrap = np.array([world.looks[f.index].wrap for f in faces])
         self.any_wrap_face = self.wrap.any()
-        self.tri_face = world.tri_face.astype(np.int32)
-        # True triangle normals (spall walls, bars) for footprints and rebar shading, facing out.
-        v = world.vertices[world.triangles]
-        n_tri = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
-        n_tri /= np.maximum(np.linalg.norm(n_tri, axis=1, keepdims=True), 1e-15)
-        face_n = np.array([f.normal for f in faces])[world.tri_face]
-        rebar = np.array([f.host_face >= 0 for f in faces])[world.tri_face]
-        flip = ((n_tri * face_n).sum(1) < 0) & ~rebar  # bars are already oriented out of the bar
-        n_tri[flip] *= -1
-        self.tri_n = [np.ascontiguousarray(n_tri[:, i], dtype=np.float32) for i in range(3)]
+        self.tri_face = tf.astype(np.int32)
         self.level_scale = (0.5 ** np.arange(N_LEVELS)).astype(np.float32)
         self.separate_light = np.array([not world.looks[f.index].baked_light for f in faces])
         sky = world.config.lighting.sky_irradiance
         self.sky_radiance = (1.1 * sky, 0.9 * sky)  # zenith, horizon
         self._irradiance: dict[int, np.ndarray] = {}
 
-    def shade(self, origin: np.ndarray, dx: np.ndarray, dy: np.ndarray, dz: np.ndarray, t_hit: np.ndarray,
-              prim: np.ndarray, pixel_angle_rad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(radiance float32 (N,), class id uint8 (N,)) of rays from `origin` (3,) along unit directions
-        (dx, dy, dz) with their cast results (prim < 0: a miss, which sees the sky)."""
+    def shade(
+        self,
+        dx: np.ndarray,
+        dy: np.ndarray,
+        dz: np.ndarray,
+        t_hit: np.ndarray,
+        prim: np.ndarray,
+        bary: np.ndarray,
+        normals: np.ndarray,
+        pixel_angle_rad: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(radiance float32 (N,), class id uint8 (N,)) of rays along unit directions (dx, dy, dz) with their
+        cast results: distance, triangle (< 0: a miss, which sees the sky), barycentric (u, v), normal."""
         take = np.take
         hit = prim >= 0
         t = np.where(hit, t_hit, np.float32(0.0))
         tri = np.where(hit, prim, 0)
         face = take(self.tri_face, tri)
-        px = np.float32(origin[0]) + t * dx
-        py = np.float32(origin[1]) + t * dy
-        pz = np.float32(origin[2]) + t * dz
-        tu = take(self.Au[0], face) * px + take(self.Au[1], face) * py + take(self.Au[2], face) * pz \
-            + take(self.bu, face)
-        tv = take(self.Av[0], face) * px + take(self.Av[1], face) * py + take(self.Av[2], face) * pz \
-            + take(self.bv, face)
-        nx, ny, nz = take(self.tri_n[0], tri), take(self.tri_n[1], tri), take(self.tri_n[2], tri)
-        cos = np.abs(nx * dx + ny * dy + nz * dz)
-        wrap = take(self.wrap, face) if self.any_wrap_face else None
+        b1, b2 = bary[:, 0], bary[:, 1]
+        tu = take(self.tu0, tri) + b1 * take(self.tu1, tri) + b2 * take(self.tu2, tri)
+        tv = take(self.tv0, tri) + b1 * take(self.tv1, tri) + b2 * take(self.tv2, tri)
+        cos = np.abs(normals[:, 0] * dx + normals[:, 1] * dy + normals[:, 2] * dz)
         tu_plane, tv_plane = tu, tv
-        if wrap is not None and wrap.any():
-            per = take(self.period, face)
-            tu = np.where(wrap, np.mod(tu, per), tu)
-            tv = np.where(wrap, np.mod(tv, per), tv)
+        wrapped = np.nonzero(take(self.wrap, face))[0] if self.any_wrap_face else np.zeros(0, np.int64)
+        if len(wrapped):  # tiling textures: coordinates modulo the period (only those hits)
+            per = take(self.period, take(face, wrapped))
+            tu, tv = tu.copy(), tv.copy()
+            tu[wrapped] = np.mod(tu[wrapped], per)
+            tv[wrapped] = np.mod(tv[wrapped], per)
         # Footprint in level-0 texels: ray spread over the surface, stretched at grazing incidence.
         foot = t * pixel_angle_rad * take(self.inv_texel, face) / np.sqrt(np.maximum(cos, np.float32(0.05)))
-        level = np.clip(np.rint(np.log2(np.maximum(foot, np.float32(1e-6)))), 0, N_LEVELS - 1).astype(np.int64)
+        # round(log2(foot)) = exponent of foot * sqrt(2) in [0.5, 1) * 2^e, minus one
+        level = np.clip(np.frexp(foot * np.float32(np.sqrt(2.0)))[1] - 1, 0, N_LEVELS - 1).astype(np.int64)
         k = face * N_LEVELS + level
         scale = take(self.level_scale, level)
         x = tu * scale - np.float32(0.5)
@@ -98,9 +101,11 @@ class SurfaceShader:
         y0 = y0f.astype(np.int64)
         # Before the first texel centre: wrapped faces take the last column (the tile is the period),
         # the others clamp; past the last texel, clamp.
-        if wrap is not None:
-            x0 = np.where(x0 < 0, np.where(wrap, x0 + side, 0), x0)
-            y0 = np.where(y0 < 0, np.where(wrap, y0 + side, 0), y0)
+        if len(wrapped):
+            sw = take(side, wrapped)
+            xw, yw = take(x0, wrapped), take(y0, wrapped)
+            x0[wrapped] = np.where(xw < 0, xw + sw, xw)
+            y0[wrapped] = np.where(yw < 0, yw + sw, yw)
         x0 = np.clip(x0, 0, take(self.max_x, k))
         y0 = np.clip(y0, 0, take(self.max_y, k))
         tx = x0 // side
@@ -128,7 +133,7 @@ class SurfaceShader:
         labels = (near & LABEL_MASK).astype(np.uint8)
         sep = take(self.separate_light, face) & hit
         if sep.any():
-            self._apply_lightmaps(rad, sep, face, tu_plane, tv_plane, (nx, ny, nz))
+            self._apply_lightmaps(rad, sep, face, tu_plane, tv_plane, normals)
         miss = ~hit
         if miss.any():
             zen, hor = self.sky_radiance
@@ -136,8 +141,15 @@ class SurfaceShader:
             labels[miss] = 0
         return rad, labels
 
-    def _apply_lightmaps(self, rad: np.ndarray, sep: np.ndarray, face: np.ndarray, tu: np.ndarray,
-                         tv: np.ndarray, normals: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
+    def _apply_lightmaps(
+        self,
+        rad: np.ndarray,
+        sep: np.ndarray,
+        face: np.ndarray,
+        tu: np.ndarray,
+        tv: np.ndarray,
+        normals: np.ndarray,
+    ) -> None:
         """Multiply hits on faces without baked light by their lightmap (tu, tv: unwrapped level-0 texels)."""
         idx = np.nonzero(sep)[0]
         fsub = face[idx]
@@ -149,18 +161,20 @@ class SurfaceShader:
             irr = self._irradiance.get(int(f))
             if irr is None:
                 irr = self._irradiance[int(f)] = lm.irradiance(light)
-            texel = self.world.looks[int(f)].texel_m
-            gx = np.clip(tu[sel] * (texel / lm.texel_m) - 0.5, 0, irr.shape[1] - 1.001)
-            gy = np.clip(tv[sel] * (texel / lm.texel_m) - 0.5, 0, irr.shape[0] - 1.001)
+            scale = np.float32(self.world.looks[int(f)].texel_m / lm.texel_m)
+            h, w = irr.shape
+            gx = np.clip(tu[sel] * scale - np.float32(0.5), 0, np.float32(w - 1.001))
+            gy = np.clip(tv[sel] * scale - np.float32(0.5), 0, np.float32(h - 1.001))
             x0 = gx.astype(np.int64)
             y0 = gy.astype(np.int64)
-            x1 = np.minimum(x0 + 1, irr.shape[1] - 1)
-            y1 = np.minimum(y0 + 1, irr.shape[0] - 1)
-            fx, fy = gx - x0, gy - y0
-            e = (irr[y0, x0] * (1 - fx) + irr[y0, x1] * fx) * (1 - fy) + (irr[y1, x0] * (1 - fx)
-                                                                          + irr[y1, x1] * fx) * fy
+            fx = gx - x0.astype(np.float32)
+            fy = gy - y0.astype(np.float32)
+            i00 = y0 * w + x0  # lightmaps are at least 2 x 2 and gx < w - 1, so i00 + 1 + w is inside
+            flat = irr.ravel()
+            top = np.take(flat, i00) * (1 - fx) + np.take(flat, i00 + 1) * fx
+            bot = np.take(flat, i00 + w) * (1 - fx) + np.take(flat, i00 + w + 1) * fx
+            e = top * (1 - fy) + bot * fy
             if face_obj.host_face >= 0:  # rebar in a spall: lit through its own normal, darker in the hole
-                n = face_obj.normal
-                facing = normals[0][sel] * n[0] + normals[1][sel] * n[1] + normals[2][sel] * n[2]
-                e = e * (0.25 + 0.45 * np.clip(facing, 0, 1))
+                facing = np.abs(normals[sel] @ face_obj.normal.astype(np.float32))
+                e = e * (0.25 + 0.45 * facing)
             rad[sel] *= e.astype(np.float32)

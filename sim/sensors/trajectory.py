@@ -51,9 +51,13 @@ class ScriptedTrajectory(BaseModel):
 
     def _omega_body(self, t: float) -> np.ndarray:
         (_, th, ph), (psd, thd, phd) = self._euler(t)
-        return np.array([phd - psd * np.sin(th),
-                         thd * np.cos(ph) + psd * np.cos(th) * np.sin(ph),
-                         -thd * np.sin(ph) + psd * np.cos(th) * np.cos(ph)])
+        return np.array(
+            [
+                phd - psd * np.sin(th),
+                thd * np.cos(ph) + psd * np.cos(th) * np.sin(ph),
+                -thd * np.sin(ph) + psd * np.cos(th) * np.cos(ph),
+            ]
+        )
 
     def snapshot(self, t_ns: int) -> SimSnapshot:
         t = (int(t_ns) - self.t0_ns) * 1e-9
@@ -61,24 +65,38 @@ class ScriptedTrajectory(BaseModel):
         eul, _ = self._euler(t)
         h = 1e-4
         alpha = (self._omega_body(t + h) - self._omega_body(t - h)) / (2 * h)
-        veh = VehicleState(np.asarray(self.centre_m) + p, v, a, Rotation.from_euler("ZYX", eul),
-                           self._omega_body(t), alpha)
+        veh = VehicleState(
+            np.asarray(self.centre_m) + p, v, a, Rotation.from_euler("ZYX", eul), self._omega_body(t), alpha
+        )
         gp, gpd, _ = self._sin(t, self.gimbal_pitch_amplitude_rad, self.gimbal_pitch_period_s, 0.7)
         gy, gyd, _ = self._sin(t, self.gimbal_yaw_amplitude_rad, self.gimbal_yaw_period_s, 0.2)
         gim = GimbalState(self.gimbal_pitch_rad + float(gp), float(gy), float(gpd), float(gyd))
-        ap = AutopilotStatus(mode="GUIDED", armed=True, landed=False, battery_voltage_v=15.8,
-                             battery_remaining_pct=90.0, gps_fix_type=3, satellites=12)
+        ap = AutopilotStatus(
+            mode="GUIDED",
+            armed=True,
+            landed=False,
+            battery_voltage_v=15.8,
+            battery_remaining_pct=90.0,
+            gps_fix_type=3,
+            satellites=12,
+        )
         return SimSnapshot(int(t_ns), veh, gim, ap)
 
     def run(self, listener: Callable[[SimSnapshot], None], duration_s: float, step_s: float = 0.0025) -> None:
-        """Call `listener` every `step_s` of simulated time for `duration_s` (like the SITL's physics loop)."""
+        """Call `listener` every `step_s` of simulated time for `duration_s` (as the SITL's physics does)."""
         step_ns = round(step_s * 1e9)
-        for k in range(int(round(duration_s / step_s)) + 1):
+        for k in range(round(duration_s / step_s) + 1):
             listener(self.snapshot(self.t0_ns + k * step_ns))
 
     @classmethod
-    def facing(cls, p_target_world: np.ndarray, normal_world: np.ndarray, standoff_m: float = 1.5,
-               sweep_m: float = 0.6, **overrides) -> ScriptedTrajectory:
+    def facing(
+        cls,
+        p_target_world: np.ndarray,
+        normal_world: np.ndarray,
+        standoff_m: float = 1.5,
+        sweep_m: float = 0.6,
+        **overrides,
+    ) -> ScriptedTrajectory:
         """Hover `standoff_m` in front of a surface point (horizontal normal), the head looking at it,
         sweeping along the surface."""
         n = np.asarray(normal_world, dtype=float)

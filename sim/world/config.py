@@ -79,7 +79,9 @@ class TextureConfig(_Model):
 
 
 class LightingConfig(_Model):
-    sun_azimuth_rad: float = -2.0  # direction to the sun, ENU angle from east counter-clockwise (-2.0: south-south-west)
+    sun_azimuth_rad: float = (
+        -2.0
+    )  # direction to the sun, ENU angle from east counter-clockwise (-2.0: south-south-west)
     sun_elevation_rad: float = Field(0.75, gt=0.0, lt=np.pi / 2)
     sun_irradiance: float = Field(1.0, ge=0.0)
     sky_irradiance: float = Field(0.35, ge=0.0)  # diffuse sky on a horizontal, unoccluded surface

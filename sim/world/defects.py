@@ -8,6 +8,7 @@ texture shows exposed aggregate inside it (sim/world/texture.py).
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -73,8 +74,9 @@ class Spall:
 
     def outline_radius(self, theta: np.ndarray) -> np.ndarray:
         k = np.arange(2, 2 + len(self.harmonics))
-        return self.radius_m * (1.0 + (self.harmonics[:, 0] * np.cos(np.multiply.outer(theta, k)
-                                                                     + self.harmonics[:, 1])).sum(-1))
+        return self.radius_m * (
+            1.0 + (self.harmonics[:, 0] * np.cos(np.multiply.outer(theta, k) + self.harmonics[:, 1])).sum(-1)
+        )
 
     def s(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Normalised radius: < 1 inside the opening."""
@@ -131,8 +133,17 @@ class Distractor:
 
 
 # ----------------------------------------------------------------- generation
-def make_crack(rng: np.random.Generator, crack_id: str, face: int, start_uv: np.ndarray, heading_rad: float,
-               length_m: float, max_width_m: float, max_branches: int, step_m: float = 0.005) -> Crack:
+def make_crack(
+    rng: np.random.Generator,
+    crack_id: str,
+    face: int,
+    start_uv: np.ndarray,
+    heading_rad: float,
+    length_m: float,
+    max_width_m: float,
+    max_branches: int,
+    step_m: float = 0.005,
+) -> Crack:
     """A tortuous crack: a persistent random walk with a tapering width, plus a few thinner branches."""
 
     def walk(p0: np.ndarray, heading: float, length: float, w_max: float, taper_start: bool) -> CrackBranch:
@@ -160,28 +171,54 @@ def make_crack(rng: np.random.Generator, crack_id: str, face: int, start_uv: np.
     return Crack(crack_id, face, branches)
 
 
-def make_spall(rng: np.random.Generator, spall_id: str, face: int, center_uv: tuple[float, float],
-               extent_m: float, depth_m: float, mesh_step_range_m: tuple[float, float]) -> Spall:
+def make_spall(
+    rng: np.random.Generator,
+    spall_id: str,
+    face: int,
+    center_uv: tuple[float, float],
+    extent_m: float,
+    depth_m: float,
+    mesh_step_range_m: tuple[float, float],
+) -> Spall:
     """An irregular spall about `extent_m` across and at most `depth_m` deep."""
     n_h = 6
     k = np.arange(2, 2 + n_h)
-    harm = np.stack([rng.uniform(0.03, 0.22, n_h) / k ** 0.6, rng.uniform(0, 2 * np.pi, n_h)], axis=1)
+    harm = np.stack([rng.uniform(0.03, 0.22, n_h) / k**0.6, rng.uniform(0, 2 * np.pi, n_h)], axis=1)
     aspect = float(rng.uniform(0.55, 1.0))
     radius = extent_m / 2 / (1 + harm[:, 0].sum() * 0.6)
     lo, hi = mesh_step_range_m
     step = float(np.clip(extent_m / 60.0, lo, hi))
-    return Spall(spall_id, face, (float(center_uv[0]), float(center_uv[1])), float(radius), aspect,
-                 float(rng.uniform(0, np.pi)), harm, float(depth_m), float(rng.uniform(0.15, 0.35)),
-                 int(rng.integers(1, 2**31 - 1)), step)
+    return Spall(
+        spall_id,
+        face,
+        (float(center_uv[0]), float(center_uv[1])),
+        float(radius),
+        aspect,
+        float(rng.uniform(0, np.pi)),
+        harm,
+        float(depth_m),
+        float(rng.uniform(0.15, 0.35)),
+        int(rng.integers(1, 2**31 - 1)),
+        step,
+    )
 
 
-def spall_rebar(spall: Spall, cover_m: float, diameter_m: float, spacing_m: float, phase_uv_m: tuple[float, float],
-                max_depth_m: float) -> list[tuple[str, float, float, float]]:
+def spall_rebar(
+    spall: Spall,
+    cover_m: float,
+    diameter_m: float,
+    spacing_m: float,
+    phase_uv_m: tuple[float, float],
+    max_depth_m: float,
+) -> list[tuple[str, float, float, float]]:
     """Bars of the face's reinforcement grid that the spall lays bare: ('u' bars run along u at a fixed v)."""
     r = diameter_m / 2
     bars = []
     u0, v0, u1, v1 = spall.bbox()
-    layers = (("u", cover_m + r, v0, v1, phase_uv_m[1]), ("v", cover_m + diameter_m + r, u0, u1, phase_uv_m[0]))
+    layers = (
+        ("u", cover_m + r, v0, v1, phase_uv_m[1]),
+        ("v", cover_m + diameter_m + r, u0, u1, phase_uv_m[0]),
+    )
     for axis, depth_c, lo, hi, phase in layers:
         if max_depth_m < depth_c - r * 0.4:  # the bar's top must be below the spall floor somewhere
             continue
@@ -200,7 +237,9 @@ def polygon_centroid(poly: np.ndarray) -> np.ndarray:
     x, y = poly[:, 0], poly[:, 1]
     cross = x * np.roll(y, -1) - np.roll(x, -1) * y
     a = cross.sum() / 2
-    return np.array([((x + np.roll(x, -1)) * cross).sum() / (6 * a), ((y + np.roll(y, -1)) * cross).sum() / (6 * a)])
+    return np.array(
+        [((x + np.roll(x, -1)) * cross).sum() / (6 * a), ((y + np.roll(y, -1)) * cross).sum() / (6 * a)]
+    )
 
 
 def max_extent(points: np.ndarray) -> float:
@@ -208,9 +247,7 @@ def max_extent(points: np.ndarray) -> float:
     from scipy.spatial import ConvexHull
 
     pts = np.asarray(points, dtype=np.float64)
-    try:
+    with contextlib.suppress(Exception):  # degenerate (collinear) point sets: use them all
         pts = pts[ConvexHull(pts).vertices]
-    except Exception:  # degenerate (collinear) point sets: use them all
-        pass
     d = pts[:, None, :] - pts[None, :, :]
     return float(np.sqrt((d**2).sum(-1)).max())

@@ -38,9 +38,12 @@ class Element:
     def contains(self, p: np.ndarray, margin_m: float = 0.0) -> np.ndarray:
         p = np.atleast_2d(p)
         return (
-            (p[:, 0] > self.x0 - margin_m) & (p[:, 0] < self.x1 + margin_m)
-            & (p[:, 1] > self.y0 - margin_m) & (p[:, 1] < self.y1 + margin_m)
-            & (p[:, 2] > self.z0 - margin_m) & (p[:, 2] < self.z1 + margin_m)
+            (p[:, 0] > self.x0 - margin_m)
+            & (p[:, 0] < self.x1 + margin_m)
+            & (p[:, 1] > self.y0 - margin_m)
+            & (p[:, 1] < self.y1 + margin_m)
+            & (p[:, 2] > self.z0 - margin_m)
+            & (p[:, 2] < self.z1 + margin_m)
         )
 
 
@@ -70,7 +73,7 @@ class Face:
         """World points (N, 3) at surface coordinates u, v, `depth_m` below the surface."""
         u, v = np.asarray(u, dtype=np.float64), np.asarray(v, dtype=np.float64)
         d = np.broadcast_to(np.asarray(depth_m, dtype=np.float64), u.shape)
-        return (self.origin + u[..., None] * self.e_u + v[..., None] * self.e_v - d[..., None] * self.normal)
+        return self.origin + u[..., None] * self.e_u + v[..., None] * self.e_v - d[..., None] * self.normal
 
     def to_surface(self, p_world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         q = np.asarray(p_world, dtype=np.float64) - self.origin
@@ -92,22 +95,72 @@ def bridge_elements(b: BridgeGeometry) -> list[Element]:
     span = b.length_m / (b.n_piers + 1)
     for i in range(b.n_piers):
         xc = x_a + span * (i + 1)
-        els.append(Element(f"pier{i + 1}_cap", "pier_cap", xc - b.cap_length_x_m / 2, xc + b.cap_length_x_m / 2,
-                           y_mid - b.cap_width_y_m / 2, y_mid + b.cap_width_y_m / 2, z_cap0, z_gird0))
-        els.append(Element(f"pier{i + 1}", "pier", xc - b.pier_length_x_m / 2, xc + b.pier_length_x_m / 2,
-                           y_mid - b.pier_width_y_m / 2, y_mid + b.pier_width_y_m / 2, GROUND_Z_M, z_cap0))
+        els.append(
+            Element(
+                f"pier{i + 1}_cap",
+                "pier_cap",
+                xc - b.cap_length_x_m / 2,
+                xc + b.cap_length_x_m / 2,
+                y_mid - b.cap_width_y_m / 2,
+                y_mid + b.cap_width_y_m / 2,
+                z_cap0,
+                z_gird0,
+            )
+        )
+        els.append(
+            Element(
+                f"pier{i + 1}",
+                "pier",
+                xc - b.pier_length_x_m / 2,
+                xc + b.pier_length_x_m / 2,
+                y_mid - b.pier_width_y_m / 2,
+                y_mid + b.pier_width_y_m / 2,
+                GROUND_Z_M,
+                z_cap0,
+            )
+        )
     inner = b.width_m - 2 * b.deck_overhang_m - b.girder_width_m
     if inner <= 0:
         raise ValueError("bridge geometry: deck too narrow for its girders and overhang")
     for i in range(b.n_girders):
         yc = y_a + b.deck_overhang_m + b.girder_width_m / 2 + inner * i / (b.n_girders - 1)
-        els.append(Element(f"girder{i + 1}", "girder", x_a, x_b, yc - b.girder_width_m / 2,
-                           yc + b.girder_width_m / 2, z_gird0, z_deck0))
+        els.append(
+            Element(
+                f"girder{i + 1}",
+                "girder",
+                x_a,
+                x_b,
+                yc - b.girder_width_m / 2,
+                yc + b.girder_width_m / 2,
+                z_gird0,
+                z_deck0,
+            )
+        )
     half_w = b.width_m / 2 + b.abutment_extra_width_m / 2
-    els.append(Element("abutment_west", "abutment", x_a - b.abutment_length_x_m, x_a, y_mid - half_w,
-                       y_mid + half_w, GROUND_Z_M, z_deck1))
-    els.append(Element("abutment_east", "abutment", x_b, x_b + b.abutment_length_x_m, y_mid - half_w,
-                       y_mid + half_w, GROUND_Z_M, z_deck1))
+    els.append(
+        Element(
+            "abutment_west",
+            "abutment",
+            x_a - b.abutment_length_x_m,
+            x_a,
+            y_mid - half_w,
+            y_mid + half_w,
+            GROUND_Z_M,
+            z_deck1,
+        )
+    )
+    els.append(
+        Element(
+            "abutment_east",
+            "abutment",
+            x_b,
+            x_b + b.abutment_length_x_m,
+            y_mid - half_w,
+            y_mid + half_w,
+            GROUND_Z_M,
+            z_deck1,
+        )
+    )
     return els
 
 
@@ -127,8 +180,13 @@ def box_faces(el: Element, start_index: int) -> list[Face]:
     hi = np.array([el.x1, el.y1, el.z1])
     faces = []
     # An abutment's back faces the embankment behind it: not an inspection target.
-    back_sides = {"-x"} if el.kind == "abutment" and el.name.endswith("west") else \
-        {"+x"} if el.kind == "abutment" else set()
+    back_sides = (
+        {"-x"}
+        if el.kind == "abutment" and el.name.endswith("west")
+        else {"+x"}
+        if el.kind == "abutment"
+        else set()
+    )
     for side, (e_u, e_v) in _AXES.items():
         if side == "-z" and el.z0 <= GROUND_Z_M:
             continue
@@ -140,10 +198,19 @@ def box_faces(el: Element, start_index: int) -> list[Face]:
         size = hi - lo
         top = side == "+z"
         material = "road" if (top and el.kind == "deck") else "concrete"
-        faces.append(Face(
-            index=start_index + len(faces), name=f"{el.name}/{side}", element=el.name, kind=el.kind,
-            material=material, origin=corner.astype(np.float64), e_u=e_u, e_v=e_v,
-            size_u_m=float(abs(size @ e_u)), size_v_m=float(abs(size @ e_v)),
-            defect_host=(material == "concrete" and not top and el.inspect and side not in back_sides),
-        ))
+        faces.append(
+            Face(
+                index=start_index + len(faces),
+                name=f"{el.name}/{side}",
+                element=el.name,
+                kind=el.kind,
+                material=material,
+                origin=corner.astype(np.float64),
+                e_u=e_u,
+                e_v=e_v,
+                size_u_m=float(abs(size @ e_u)),
+                size_v_m=float(abs(size @ e_v)),
+                defect_host=(material == "concrete" and not top and el.inspect and side not in back_sides),
+            )
+        )
     return faces

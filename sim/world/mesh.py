@@ -56,8 +56,12 @@ def face_mesh(face: Face, spalls: list[Spall]) -> tuple[MeshPart, dict[str, tupl
     spall is replaced by its fine displaced grid. Faces are axis-aligned, so the patch edges' vertices lie
     exactly on the straight edges of the neighbouring cells and the surface stays closed."""
     patches = {s.id: spall_patch_grid(s) for s in spalls}
-    lines_u = np.unique(np.concatenate([[0.0, face.size_u_m]] + [[p[0][0], p[0][-1]] for p in patches.values()]))
-    lines_v = np.unique(np.concatenate([[0.0, face.size_v_m]] + [[p[1][0], p[1][-1]] for p in patches.values()]))
+    lines_u = np.unique(
+        np.concatenate([[0.0, face.size_u_m]] + [[p[0][0], p[0][-1]] for p in patches.values()])
+    )
+    lines_v = np.unique(
+        np.concatenate([[0.0, face.size_v_m]] + [[p[1][0], p[1][-1]] for p in patches.values()])
+    )
     U, V = np.meshgrid(lines_u, lines_v)
     verts = [face.to_world(U.ravel(), V.ravel())]
     cells = _cells(lines_u, lines_v)
@@ -78,7 +82,9 @@ def face_mesh(face: Face, spalls: list[Spall]) -> tuple[MeshPart, dict[str, tupl
     return part, patches
 
 
-def grid_volume_m3(us: np.ndarray, vs: np.ndarray, depth: np.ndarray, mask: np.ndarray | None = None) -> float:
+def grid_volume_m3(
+    us: np.ndarray, vs: np.ndarray, depth: np.ndarray, mask: np.ndarray | None = None
+) -> float:
     """Volume (m^3) under the piecewise-linear depth surface of `face_mesh` (both triangles of a cell
     have the same area; each contributes area x mean vertex depth)."""
     du, dv = np.diff(us), np.diff(vs)
@@ -90,8 +96,9 @@ def grid_volume_m3(us: np.ndarray, vs: np.ndarray, depth: np.ndarray, mask: np.n
     return float(cell.sum())
 
 
-def rebar_mesh(face: Face, spall: Spall, bars: list[tuple[str, float, float, float]], rebar_face: int,
-               sides: int = 10) -> MeshPart | None:
+def rebar_mesh(
+    face: Face, spall: Spall, bars: list[tuple[str, float, float, float]], rebar_face: int, sides: int = 10
+) -> MeshPart | None:
     """Cylinders for the bars laid bare by a spall (clipped to the spall's bounding box)."""
     if not bars:
         return None
@@ -114,8 +121,10 @@ def rebar_mesh(face: Face, spall: Spall, bars: list[tuple[str, float, float, flo
         c, d = b + sides, a + sides
         t = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
         # Orient outward: compare the triangle normal with the radial direction.
-        centre_axis = face.to_world(*(np.array([0.0]), np.array([off])) if axis == "u" else
-                                    (np.array([off]), np.array([0.0])), depth_c)[0]
+        centre_axis = face.to_world(
+            *(np.array([0.0]), np.array([off])) if axis == "u" else (np.array([off]), np.array([0.0])),
+            depth_c,
+        )[0]
         tri_n = np.cross(p[t[:, 1]] - p[t[:, 0]], p[t[:, 2]] - p[t[:, 0]])
         radial = p[t].mean(1) - centre_axis
         bar_dir = face.e_u if axis == "u" else face.e_v
@@ -138,6 +147,7 @@ def ground_mesh(face: Face, x_breaks: np.ndarray, z_at_breaks: np.ndarray) -> Me
 
 
 def flat_mesh(face: Face) -> MeshPart:
-    verts = face.to_world(np.array([0.0, face.size_u_m, 0.0, face.size_u_m]),
-                          np.array([0.0, 0.0, face.size_v_m, face.size_v_m]))
+    verts = face.to_world(
+        np.array([0.0, face.size_u_m, 0.0, face.size_u_m]), np.array([0.0, 0.0, face.size_v_m, face.size_v_m])
+    )
     return MeshPart(verts, _grid_triangles(2, 2), face.index)

@@ -9,7 +9,12 @@ from __future__ import annotations
 
 import numpy as np
 
-_M1, _M2, _M3, _M4 = np.uint32(0x8DA6B343), np.uint32(0xD8163841), np.uint32(0xCB1AB31F), np.uint32(0x5BD1E995)
+_M1, _M2, _M3, _M4 = (
+    np.uint32(0x8DA6B343),
+    np.uint32(0xD8163841),
+    np.uint32(0xCB1AB31F),
+    np.uint32(0x5BD1E995),
+)
 
 
 def hash_uniform(seed: int, i: np.ndarray, j: np.ndarray) -> np.ndarray:

@@ -12,7 +12,6 @@ Tiles of a face are baked the first time a ray hits them.
 
 from __future__ import annotations
 
-import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,7 +29,9 @@ LABEL_MASK = 3
 N_LEVELS = 7
 _ALIGN = 1 << (N_LEVELS - 1)
 TILE_TEXELS = 512  # side of the baking unit of unique faces (1 m at 2 mm texels)
-TILE_MARGIN = _ALIGN  # extra level-0 texels baked past a tile's edge (its guard column and row at every level)
+TILE_MARGIN = (
+    _ALIGN  # extra level-0 texels baked past a tile's edge (its guard column and row at every level)
+)
 
 
 @dataclass
@@ -67,7 +68,9 @@ def _periodic_distance(x: np.ndarray, period: float, phase: float) -> np.ndarray
     return np.minimum(r, period - r)
 
 
-def concrete_albedo(look: FaceLook, face: Face, us: np.ndarray, vs: np.ndarray, tex: TextureConfig) -> np.ndarray:
+def concrete_albedo(
+    look: FaceLook, face: Face, us: np.ndarray, vs: np.ndarray, tex: TextureConfig
+) -> np.ndarray:
     """Albedo of bare concrete on the grid vs x us (m): multi-scale noise, aggregate, pores, grain,
     weathering streaks, formwork joints and tie holes."""
     sd = look.seed
@@ -77,8 +80,9 @@ def concrete_albedo(look: FaceLook, face: Face, us: np.ndarray, vs: np.ndarray, 
     agg = smoothstep(0.15, 0.5, value_noise(sd + 2, us, vs, tex.aggregate_size_m))
     tone = value_noise(sd + 3, us, vs, tex.aggregate_size_m * 0.8)
     alb *= 1.0 + tex.aggregate_contrast * agg * tone
-    pores = smoothstep(1.0 - 5.0 * tex.pore_density, 1.0 - 3.0 * tex.pore_density,
-                       value_noise(sd + 4, us, vs, 0.004))
+    pores = smoothstep(
+        1.0 - 5.0 * tex.pore_density, 1.0 - 3.0 * tex.pore_density, value_noise(sd + 4, us, vs, 0.004)
+    )
     alb *= 1.0 - 0.55 * pores
     if abs(face.normal[2]) < 0.5:  # vertical face: rain streaks running down from the top
         streak = np.clip(fbm(sd + 5, us, vs, cell=0.05, octaves=3, aspect=14.0), 0.0, None)
@@ -90,8 +94,12 @@ def concrete_albedo(look: FaceLook, face: Face, us: np.ndarray, vs: np.ndarray, 
     t = look.texel_m
     if look.formwork:
         pu, pv = tex.formwork_panel_m
-        cu = band_coverage(_periodic_distance(us, pu, look.formwork_phase_m[0]), tex.formwork_joint_width_m, t)
-        cv = band_coverage(_periodic_distance(vs, pv, look.formwork_phase_m[1]), tex.formwork_joint_width_m, t)
+        cu = band_coverage(
+            _periodic_distance(us, pu, look.formwork_phase_m[0]), tex.formwork_joint_width_m, t
+        )
+        cv = band_coverage(
+            _periodic_distance(vs, pv, look.formwork_phase_m[1]), tex.formwork_joint_width_m, t
+        )
         joint = np.maximum(cu[None, :], cv[:, None])
         alb *= 1.0 - tex.formwork_joint_contrast * joint
     if look.tie_holes:
@@ -108,8 +116,9 @@ def concrete_albedo(look: FaceLook, face: Face, us: np.ndarray, vs: np.ndarray, 
     return alb
 
 
-def apply_distractors(alb: np.ndarray, look: FaceLook, us: np.ndarray, vs: np.ndarray,
-                      tex: TextureConfig) -> None:
+def apply_distractors(
+    alb: np.ndarray, look: FaceLook, us: np.ndarray, vs: np.ndarray, tex: TextureConfig
+) -> None:
     """Stains, efflorescence and paint markings (in place)."""
     for d in look.distractors:
         cu, cv = d.center_uv_m
@@ -119,7 +128,7 @@ def apply_distractors(alb: np.ndarray, look: FaceLook, us: np.ndarray, vs: np.nd
         if not len(iu) or not len(iv):
             continue
         su, sv = us[iu], vs[iv]
-        block = alb[iv[0]:iv[-1] + 1, iu[0]:iu[-1] + 1]
+        block = alb[iv[0] : iv[-1] + 1, iu[0] : iu[-1] + 1]
         if d.kind in ("stain", "efflorescence"):
             r = np.hypot((su[None, :] - cu) / hu, (sv[:, None] - cv) / hv)
             n = fbm(d.noise_seed, su, sv, cell=max(hu, hv) * 0.6, octaves=4)
@@ -177,8 +186,10 @@ def crack_coverage(cracks: list[Crack], us: np.ndarray, vs: np.ndarray, texel_m:
             if xb <= xa or yb <= ya:
                 continue
             mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
-            cv2.polylines(mask, [(px - 16 * np.array([x0, y0])).reshape(-1, 1, 2)], False, 1, thick, cv2.LINE_8, 4)
-            mask = mask[ya - y0:yb - y0, xa - x0:xb - x0]
+            cv2.polylines(
+                mask, [(px - 16 * np.array([x0, y0])).reshape(-1, 1, 2)], False, 1, thick, cv2.LINE_8, 4
+            )
+            mask = mask[ya - y0 : yb - y0, xa - x0 : xb - x0]
             iy, ix = np.nonzero(mask)
             if not len(iy):
                 continue
@@ -191,9 +202,17 @@ def crack_coverage(cracks: list[Crack], us: np.ndarray, vs: np.ndarray, texel_m:
     return np.minimum(cov, 1.0)
 
 
-def spall_appearance(spall: Spall, face: Face, us: np.ndarray, vs: np.ndarray, look: FaceLook,
-                     light: LightingConfig, sun_vis: np.ndarray, diffuse: np.ndarray,
-                     tex: TextureConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+def spall_appearance(
+    spall: Spall,
+    face: Face,
+    us: np.ndarray,
+    vs: np.ndarray,
+    look: FaceLook,
+    light: LightingConfig,
+    sun_vis: np.ndarray,
+    diffuse: np.ndarray,
+    tex: TextureConfig,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     """(inside mask, radiance, depth) of the spall on a grid block, lit through its own surface normals."""
     s = spall.s(*np.meshgrid(us, vs))
     inside = s < 1.0
@@ -221,8 +240,13 @@ def spall_appearance(spall: Spall, face: Face, us: np.ndarray, vs: np.ndarray, l
 def sun_direction(light: LightingConfig) -> np.ndarray:
     """Unit vector towards the sun in world ENU."""
     ce = np.cos(light.sun_elevation_rad)
-    return np.array([ce * np.cos(light.sun_azimuth_rad), ce * np.sin(light.sun_azimuth_rad),
-                     np.sin(light.sun_elevation_rad)])
+    return np.array(
+        [
+            ce * np.cos(light.sun_azimuth_rad),
+            ce * np.sin(light.sun_azimuth_rad),
+            np.sin(light.sun_elevation_rad),
+        ]
+    )
 
 
 def tile_albedo(material: str, seed: int, us: np.ndarray, vs: np.ndarray, tile_m: float) -> np.ndarray:
@@ -236,9 +260,13 @@ def tile_albedo(material: str, seed: int, us: np.ndarray, vs: np.ndarray, tile_m
         ripple = fbm(seed, us, vs, cell=tile_m / 12, octaves=5, gain=0.5, period=per, aspect=3.0)
         return (0.07 * (1 + 0.25 * ripple)).astype(np.float32)
     if material == "road":
-        return (0.14 * (1 + 0.25 * fbm(seed, us, vs, cell=tile_m / 64, octaves=6, period=per))).astype(np.float32)
+        return (0.14 * (1 + 0.25 * fbm(seed, us, vs, cell=tile_m / 64, octaves=6, period=per))).astype(
+            np.float32
+        )
     if material == "rebar":
-        return (0.2 * (1 + 0.4 * fbm(seed, us, vs, cell=tile_m / 8, octaves=5, period=per))).astype(np.float32)
+        return (0.2 * (1 + 0.4 * fbm(seed, us, vs, cell=tile_m / 8, octaves=5, period=per))).astype(
+            np.float32
+        )
     raise ValueError(f"unknown material '{material}'")
 
 
@@ -309,10 +337,11 @@ class TextureAtlas:
                 rad = rad[: 2 * h, : 2 * w].reshape(h, 2, w, 2).mean(axis=(1, 3))
                 lab = lab[: 2 * h, : 2 * w].reshape(h, 2, w, 2).max(axis=(1, 3))
             n = (side >> lvl) + 1
-            code = (np.clip(np.round(rad[:n, :n] / RAD_PER_CODE), 0, _RAD_CODES).astype(np.uint16) << 2) \
-                | lab[:n, :n]
+            code = (
+                np.clip(np.round(rad[:n, :n] / RAD_PER_CODE), 0, _RAD_CODES).astype(np.uint16) << 2
+            ) | lab[:n, :n]
             b = int(self.base[tile, lvl])
-            self.data[b:b + n * n] = code.ravel()
+            self.data[b : b + n * n] = code.ravel()
         self.baked[tile] = True
 
 
@@ -328,7 +357,8 @@ class Lightmap:
     def upsample(self, us: np.ndarray, vs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Bilinear sun visibility and diffuse irradiance at texel centres (vs x us)."""
         return _bilinear(self.sun_vis, us / self.texel_m - 0.5, vs / self.texel_m - 0.5), _bilinear(
-            self.diffuse, us / self.texel_m - 0.5, vs / self.texel_m - 0.5)
+            self.diffuse, us / self.texel_m - 0.5, vs / self.texel_m - 0.5
+        )
 
     def irradiance(self, light: LightingConfig) -> np.ndarray:
         return (light.sun_irradiance * self.sun_vis * self.cos_sun + self.diffuse).astype(np.float32)

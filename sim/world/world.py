@@ -101,9 +101,18 @@ class BridgeWorld:
         b = self.config.bridge
         h = b.ground_half_size_m
         cx, cy = b.center_x_m, b.south_edge_y_m + b.width_m / 2
-        ground = Face(len(self.faces), "ground", "ground", "ground", "ground",
-                      np.array([cx - h, cy - h, GROUND_Z_M]), np.array([1.0, 0, 0]), np.array([0, 1.0, 0]),
-                      2 * h, 2 * h)
+        ground = Face(
+            len(self.faces),
+            "ground",
+            "ground",
+            "ground",
+            "ground",
+            np.array([cx - h, cy - h, GROUND_Z_M]),
+            np.array([1.0, 0, 0]),
+            np.array([0, 1.0, 0]),
+            2 * h,
+            2 * h,
+        )
         self.faces.append(ground)
         self.channel_x_m: tuple[float, float] | None = None
         if b.channel_width_m > 0:
@@ -116,16 +125,29 @@ class BridgeWorld:
             if w > 0.2:
                 self.channel_x_m = (xc - w / 2, xc + w / 2)
                 x0 = xc - w / 2 - b.channel_bank_m
-                water = Face(len(self.faces), "water", "water", "water", "water",
-                             np.array([x0, cy - h, b.water_level_z_m]), np.array([1.0, 0, 0]),
-                             np.array([0, 1.0, 0]), w + 2 * b.channel_bank_m, 2 * h)
+                water = Face(
+                    len(self.faces),
+                    "water",
+                    "water",
+                    "water",
+                    "water",
+                    np.array([x0, cy - h, b.water_level_z_m]),
+                    np.array([1.0, 0, 0]),
+                    np.array([0, 1.0, 0]),
+                    w + 2 * b.channel_bank_m,
+                    2 * h,
+                )
                 self.faces.append(water)
 
     def _draw_rebar_grid(self) -> dict:
         d = self.config.defects
         r = self._rng
-        return {"cover_m": float(r.uniform(*d.rebar_cover_m)), "diameter_m": float(r.uniform(*d.rebar_diameter_m)),
-                "spacing_m": float(r.uniform(*d.rebar_spacing_m)), "phase_m": tuple(r.uniform(0.0, 0.1, 2))}
+        return {
+            "cover_m": float(r.uniform(*d.rebar_cover_m)),
+            "diameter_m": float(r.uniform(*d.rebar_diameter_m)),
+            "spacing_m": float(r.uniform(*d.rebar_spacing_m)),
+            "phase_m": tuple(r.uniform(0.0, 0.1, 2)),
+        }
 
     def element(self, name: str) -> Element:
         for el in self.elements:
@@ -192,11 +214,17 @@ class BridgeWorld:
         faces, samples = self._exposed_samples()
         if not faces:
             return
-        weights = np.array([len(s) * _DEFECT_WEIGHT.get(f.kind, 1.0) for f, s in zip(faces, samples, strict=True)])
+        weights = np.array(
+            [len(s) * _DEFECT_WEIGHT.get(f.kind, 1.0) for f, s in zip(faces, samples, strict=True)]
+        )
         weights /= weights.sum()
         taken: list = []
-        plan = ([("crack", False)] * d.n_cracks + [("crack", True)] * d.n_fine_cracks
-                + [("spall", False)] * d.n_spalls + [("spall", True)] * d.n_small_spalls)
+        plan = (
+            [("crack", False)] * d.n_cracks
+            + [("crack", True)] * d.n_fine_cracks
+            + [("spall", False)] * d.n_spalls
+            + [("spall", True)] * d.n_small_spalls
+        )
         counts = {"crack": 0, "spall": 0}
         for kind, small in plan:
             for _attempt in range(300):
@@ -209,13 +237,21 @@ class BridgeWorld:
                     width = float(np.exp(r.uniform(np.log(w_lo), np.log(w_hi))))
                     length = float(r.uniform(*d.crack_length_m))
                     heading = self._crack_heading(face)
-                    room = 0.9 * min(face.size_u_m / max(abs(np.cos(heading)), 1e-3),
-                                     face.size_v_m / max(abs(np.sin(heading)), 1e-3)) - 2 * d.edge_margin_m
+                    room = (
+                        0.9
+                        * min(
+                            face.size_u_m / max(abs(np.cos(heading)), 1e-3),
+                            face.size_v_m / max(abs(np.sin(heading)), 1e-3),
+                        )
+                        - 2 * d.edge_margin_m
+                    )
                     length = min(length, room)
                     if length < 0.15:
                         continue
                     start = centre - 0.5 * length * np.array([np.cos(heading), np.sin(heading)])
-                    obj = make_crack(r, ident, face.index, start, heading, length, width, d.crack_max_branches)
+                    obj = make_crack(
+                        r, ident, face.index, start, heading, length, width, d.crack_max_branches
+                    )
                 else:
                     e_lo, e_hi = d.small_spall_extent_m if small else d.spall_extent_m
                     room = min(face.size_u_m, face.size_v_m) - 2 * d.edge_margin_m
@@ -247,7 +283,9 @@ class BridgeWorld:
         us = np.linspace(*spall.bbox()[0::2], 64)
         vs = np.linspace(*spall.bbox()[1::2], 64)
         depth = spall.depth_grid(us, vs)
-        bars = spall_rebar(spall, g["cover_m"], g["diameter_m"], g["spacing_m"], g["phase_m"], float(depth.max()))
+        bars = spall_rebar(
+            spall, g["cover_m"], g["diameter_m"], g["spacing_m"], g["phase_m"], float(depth.max())
+        )
         kept = []
         for axis, off, depth_c, rad in bars:
             if axis == "u":
@@ -270,12 +308,26 @@ class BridgeWorld:
             ph = self._formwork_phase[f.index]
             for u in np.arange(ph[0] % pu, f.size_u_m, pu):
                 n += 1
-                self.distractors.append(Distractor(f"joint{n:03d}", "formwork_joint", f.index,
-                                                   (float(u), f.size_v_m / 2), (0.0, f.size_v_m / 2)))
+                self.distractors.append(
+                    Distractor(
+                        f"joint{n:03d}",
+                        "formwork_joint",
+                        f.index,
+                        (float(u), f.size_v_m / 2),
+                        (0.0, f.size_v_m / 2),
+                    )
+                )
             for v in np.arange(ph[1] % pv, f.size_v_m, pv):
                 n += 1
-                self.distractors.append(Distractor(f"joint{n:03d}", "formwork_joint", f.index,
-                                                   (f.size_u_m / 2, float(v)), (f.size_u_m / 2, 0.0)))
+                self.distractors.append(
+                    Distractor(
+                        f"joint{n:03d}",
+                        "formwork_joint",
+                        f.index,
+                        (f.size_u_m / 2, float(v)),
+                        (f.size_u_m / 2, 0.0),
+                    )
+                )
         n = 0
         for f in self._host_faces():
             if not self._has_tie_holes(f):
@@ -284,11 +336,16 @@ class BridgeWorld:
             ph = self._tie_phase[f.index]
             for u in np.arange(ph[0] % su, f.size_u_m, su):
                 for v in np.arange(ph[1] % sv, f.size_v_m, sv):
-                    if 0.1 < u < f.size_u_m - 0.1 and 0.1 < v < f.size_v_m - 0.1 and self._exposed(f, u, v)[0]:
+                    if (
+                        0.1 < u < f.size_u_m - 0.1
+                        and 0.1 < v < f.size_v_m - 0.1
+                        and self._exposed(f, u, v)[0]
+                    ):
                         n += 1
                         rad = tex.tie_hole_diameter_m / 2
-                        self.distractors.append(Distractor(f"tie{n:03d}", "tie_hole", f.index,
-                                                           (float(u), float(v)), (rad, rad)))
+                        self.distractors.append(
+                            Distractor(f"tie{n:03d}", "tie_hole", f.index, (float(u), float(v)), (rad, rad))
+                        )
         faces, samples = self._exposed_samples()
         if not faces:
             return
@@ -301,11 +358,21 @@ class BridgeWorld:
             if i < d.n_stains:
                 kind = str(r.choice(["stain", "stain", "efflorescence"]))
                 hu = float(r.uniform(0.06, 0.35))
-                hv = hu * (float(r.uniform(1.5, 3.0)) if abs(face.normal[2]) < 0.5 else float(r.uniform(0.6, 1.5)))
+                hv = hu * (
+                    float(r.uniform(1.5, 3.0)) if abs(face.normal[2]) < 0.5 else float(r.uniform(0.6, 1.5))
+                )
                 strength = -float(r.uniform(0.15, 0.4)) if kind == "stain" else float(r.uniform(0.2, 0.45))
-                self.distractors.append(Distractor(f"{kind}{i + 1:02d}", kind, face.index, (float(c[0]), float(c[1])),
-                                                   (hu, hv), strength=strength,
-                                                   noise_seed=int(r.integers(1, 2**31 - 1))))
+                self.distractors.append(
+                    Distractor(
+                        f"{kind}{i + 1:02d}",
+                        kind,
+                        face.index,
+                        (float(c[0]), float(c[1])),
+                        (hu, hv),
+                        strength=strength,
+                        noise_seed=int(r.integers(1, 2**31 - 1)),
+                    )
+                )
             else:
                 size = float(r.uniform(0.12, 0.3))
                 shape = r.choice(["circle", "cross", "line", "arrow"])
@@ -313,16 +380,30 @@ class BridgeWorld:
                 if shape == "circle":
                     strokes = [np.stack([c[0] + size * np.cos(th), c[1] + 0.8 * size * np.sin(th)], 1)]
                 elif shape == "cross":
-                    strokes = [np.array([c - size, c + size]), np.array([c + [-size, size], c + [size, -size]])]
+                    strokes = [
+                        np.array([c - size, c + size]),
+                        np.array([c + np.array([-size, size]), c + np.array([size, -size])]),
+                    ]
                 elif shape == "line":
-                    strokes = [np.array([c - [size, 0], c + [size, 0]])]
+                    dx = np.array([size, 0.0])
+                    strokes = [np.array([c - dx, c + dx])]
                 else:
-                    strokes = [np.array([c - [size, 0], c + [size, 0]]),
-                               np.array([c + [size * 0.6, size * 0.4], c + [size, 0], c + [size * 0.6, -size * 0.4]])]
-                self.distractors.append(Distractor(f"marking{i - d.n_stains + 1:02d}", "marking", face.index,
-                                                   (float(c[0]), float(c[1])), (size * 1.1, size * 1.1),
-                                                   strokes_uv_m=strokes, stroke_width_m=float(r.uniform(0.01, 0.025)),
-                                                   strength=float(r.choice([1.0, -1.0]))))
+                    strokes = [
+                        np.array([c - np.array([size, 0.0]), c + np.array([size, 0.0])]),
+                        c + size * np.array([[0.6, 0.4], [1.0, 0.0], [0.6, -0.4]]),
+                    ]
+                self.distractors.append(
+                    Distractor(
+                        f"marking{i - d.n_stains + 1:02d}",
+                        "marking",
+                        face.index,
+                        (float(c[0]), float(c[1])),
+                        (size * 1.1, size * 1.1),
+                        strokes_uv_m=strokes,
+                        stroke_width_m=float(r.uniform(0.01, 0.025)),
+                        strength=float(r.choice([1.0, -1.0])),
+                    )
+                )
 
     @staticmethod
     def _has_formwork(face: Face) -> bool:
@@ -330,32 +411,68 @@ class BridgeWorld:
 
     @staticmethod
     def _has_tie_holes(face: Face) -> bool:
-        return face.material == "concrete" and face.kind in ("pier", "pier_cap", "abutment") \
+        return (
+            face.material == "concrete"
+            and face.kind in ("pier", "pier_cap", "abutment")
             and abs(face.normal[2]) < 0.5
+        )
 
     def _make_looks(self) -> list[FaceLook]:
         tex = self.config.texture
         r = self._rng
-        el_albedo = {el.name: tex.base_albedo * (1 + tex.albedo_spread * r.uniform(-1, 1)) for el in self.elements}
+        el_albedo = {
+            el.name: tex.base_albedo * (1 + tex.albedo_spread * r.uniform(-1, 1)) for el in self.elements
+        }
         looks = []
         for f in self.faces:
             seed = int(r.integers(1, 2**31 - 1))
             if f.material == "concrete":
-                looks.append(FaceLook(
-                    seed=seed, base_albedo=el_albedo[f.element], wrap=False, texel_m=tex.texel_m, baked_light=True,
-                    cracks=[c for c in self.cracks if c.face == f.index],
-                    spalls=[s for s in self.spalls if s.face == f.index],
-                    distractors=[d for d in self.distractors if d.face == f.index and d.kind in
-                                 ("stain", "efflorescence", "marking")],
-                    formwork=self._has_formwork(f), tie_holes=self._has_tie_holes(f),
-                    formwork_phase_m=self._formwork_phase[f.index], tie_phase_m=self._tie_phase[f.index]))
+                looks.append(
+                    FaceLook(
+                        seed=seed,
+                        base_albedo=el_albedo[f.element],
+                        wrap=False,
+                        texel_m=tex.texel_m,
+                        baked_light=True,
+                        cracks=[c for c in self.cracks if c.face == f.index],
+                        spalls=[s for s in self.spalls if s.face == f.index],
+                        distractors=[
+                            d
+                            for d in self.distractors
+                            if d.face == f.index and d.kind in ("stain", "efflorescence", "marking")
+                        ],
+                        formwork=self._has_formwork(f),
+                        tie_holes=self._has_tie_holes(f),
+                        formwork_phase_m=self._formwork_phase[f.index],
+                        tie_phase_m=self._tie_phase[f.index],
+                    )
+                )
             else:
-                tile = tex.ground_tile_m if f.material in ("ground", "water") else 1.0 if f.material == "road" else 0.25
+                tile = (
+                    tex.ground_tile_m
+                    if f.material in ("ground", "water")
+                    else 1.0
+                    if f.material == "road"
+                    else 0.25
+                )
                 texel = tex.ground_texel_m if f.material != "rebar" else 0.001
                 n = max(_ALIGN, round(tile / texel / _ALIGN) * _ALIGN)
-                looks.append(FaceLook(seed=seed, base_albedo=0.2, wrap=True, texel_m=tile / n, baked_light=False,
-                                      cracks=[], spalls=[], distractors=[], formwork=False, tie_holes=False,
-                                      material=f.material, tile_m=tile))
+                looks.append(
+                    FaceLook(
+                        seed=seed,
+                        base_albedo=0.2,
+                        wrap=True,
+                        texel_m=tile / n,
+                        baked_light=False,
+                        cracks=[],
+                        spalls=[],
+                        distractors=[],
+                        formwork=False,
+                        tie_holes=False,
+                        material=f.material,
+                        tile_m=tile,
+                    )
+                )
         return looks
 
     def _build_mesh(self) -> None:
@@ -382,14 +499,38 @@ class BridgeWorld:
                 self._spall_geometry[sid] = {"us": us, "vs": vs, "depth": depth}
             bars = [(s, s.rebar) for s in spalls if s.rebar]
             if bars:
-                rebar_face = Face(len(self.faces), f"{f.name}/rebar", f.element, "rebar", "rebar", f.origin, f.e_u,
-                                  f.e_v, f.size_u_m, f.size_v_m, host_face=f.index)
+                rebar_face = Face(
+                    len(self.faces),
+                    f"{f.name}/rebar",
+                    f.element,
+                    "rebar",
+                    "rebar",
+                    f.origin,
+                    f.e_u,
+                    f.e_v,
+                    f.size_u_m,
+                    f.size_v_m,
+                    host_face=f.index,
+                )
                 self.faces.append(rebar_face)
                 tex = self.config.texture
                 n = max(_ALIGN, round(0.25 / 0.001 / _ALIGN) * _ALIGN)
-                self.looks.append(FaceLook(seed=int(self._rng.integers(1, 2**31 - 1)), base_albedo=0.2, wrap=True,
-                                           texel_m=0.25 / n, baked_light=False, cracks=[], spalls=[], distractors=[],
-                                           formwork=False, tie_holes=False, material="rebar", tile_m=0.25))
+                self.looks.append(
+                    FaceLook(
+                        seed=int(self._rng.integers(1, 2**31 - 1)),
+                        base_albedo=0.2,
+                        wrap=True,
+                        texel_m=0.25 / n,
+                        baked_light=False,
+                        cracks=[],
+                        spalls=[],
+                        distractors=[],
+                        formwork=False,
+                        tie_holes=False,
+                        material="rebar",
+                        tile_m=0.25,
+                    )
+                )
                 del tex
                 for s, sb in bars:
                     rp = rebar_mesh(f, s, sb, rebar_face.index)
@@ -422,16 +563,26 @@ class BridgeWorld:
 
     def cast_rays(self, rays: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Like `cast` for an (N, 6) float32 array of origins and directions."""
+        hits = self.cast_rays_full(rays)
+        return hits["t_hit"], hits["triangle"]
+
+    def cast_rays_full(self, rays: np.ndarray) -> dict[str, np.ndarray]:
+        """t_hit (N,), triangle (N,) int64 (-1: miss), barycentric (N, 2) and triangle normal (N, 3)."""
         o3d = import_open3d()
         res = self.scene.cast_rays(o3d.core.Tensor.from_numpy(np.ascontiguousarray(rays, dtype=np.float32)))
         t = res["t_hit"].numpy()
         ids = res["primitive_ids"].numpy().astype(np.int64)
         ids[~np.isfinite(t)] = -1
-        return t, ids
+        return {
+            "t_hit": t,
+            "triangle": ids,
+            "barycentric": res["primitive_uvs"].numpy(),
+            "normal": res["primitive_normals"].numpy(),
+        }
 
     def sky_visibility(self, p_world: np.ndarray) -> float:
-        """Fraction of the sky above a 10 degree elevation mask that is open from `p_world` (1 open, 0 blocked):
-        the GPS model's input (low under the deck)."""
+        """Fraction of the sky above a 10 degree elevation mask that is open from `p_world`
+        (1 open, 0 blocked): the GPS model's input (low under the deck)."""
         p = np.asarray(p_world, dtype=np.float64).reshape(3)
         if not np.all(np.isfinite(p)):
             raise ValueError(f"sky_visibility: position is not finite: {p}")
@@ -439,7 +590,7 @@ class BridgeWorld:
             return 0.0
         dirs = self._sky_dirs
         # From just above the point (an antenna on the vehicle), so a vehicle on the ground sees the sky.
-        t, _ = self.cast(np.tile(p + [0.0, 0.0, _ANTENNA_HEIGHT_M], (len(dirs), 1)), dirs)
+        t, _ = self.cast(np.tile(p + np.array([0.0, 0.0, _ANTENNA_HEIGHT_M]), (len(dirs), 1)), dirs)
         return float(np.mean(~np.isfinite(t)))
 
     @cached_property
@@ -484,7 +635,9 @@ class BridgeWorld:
         up = dirs[dirs[:, 2] > 0]  # rays below the horizon only see the ground (bounce light)
         t, _ = self.cast(np.repeat(p, len(up), axis=0), np.tile(up, (len(p), 1)))
         sky = (~np.isfinite(t)).reshape(len(p), len(up)).sum(1).astype(np.float32) / len(dirs)
-        bounce = light.ground_albedo * (light.sun_irradiance * np.sin(light.sun_elevation_rad) + light.sky_irradiance)
+        bounce = light.ground_albedo * (
+            light.sun_irradiance * np.sin(light.sun_elevation_rad) + light.sky_irradiance
+        )
         diffuse = light.sky_irradiance * sky + 0.6 * bounce * (1.0 - sky)
         return Lightmap(texel, vis.reshape(nv, nu), diffuse.reshape(nv, nu).astype(np.float32), cos_sun)
 

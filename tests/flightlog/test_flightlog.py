@@ -51,7 +51,14 @@ def _write_log(root: Path, n_frames: int = 5, seed: int = 0) -> dict:
             w.write_imu(t, g, a)
             q = rng.normal(size=4)
             q /= np.linalg.norm(q)
-            gt = (t, rng.normal(size=3), q, rng.normal(size=3), rng.normal(size=3) * 1e-3, rng.normal(size=3) * 1e-2)
+            gt = (
+                t,
+                rng.normal(size=3),
+                q,
+                rng.normal(size=3),
+                rng.normal(size=3) * 1e-3,
+                rng.normal(size=3) * 1e-2,
+            )
             w.write_groundtruth(*gt)
             data["imu"].append((t, g, a))
             data["gt"].append(gt)
@@ -61,14 +68,44 @@ def _write_log(root: Path, n_frames: int = 5, seed: int = 0) -> dict:
                 labels = {"cam0": rng.integers(0, 3, (48, 64), dtype=np.uint8)}
                 w.write_frame(t, imgs, depth, labels)
                 w.write_gimbal(t, 0.0, 0.1 * k, -0.05 * k)
-                rec = TelemetryRecord(t, 40.0, -73.0, 21.0, *rng.normal(size=6), 0.01, 0.02, 1.5, 15.9, 88.0,
-                                      "AUTO", 1, 3, 12, k // 10)
+                rec = TelemetryRecord(
+                    t,
+                    40.0,
+                    -73.0,
+                    21.0,
+                    *rng.normal(size=6),
+                    0.01,
+                    0.02,
+                    1.5,
+                    15.9,
+                    88.0,
+                    "AUTO",
+                    1,
+                    3,
+                    12,
+                    k // 10,
+                )
                 w.write_telemetry(rec)
                 data["frames"].append((t, imgs, depth, labels))
                 data["tel"].append(rec)
-        w.write_defects(DefectsTruth([DefectTruth("crack01", "crack", "pier1", [1.0, 2.0, 3.0], [0.0, -1.0, 0.0],
-                                                  1e-4, 0.5, polylines_world=[[[1, 2, 3], [1.1, 2, 3]]],
-                                                  widths_m=[[0.001, 0.002]], length_m=0.1)]))
+        w.write_defects(
+            DefectsTruth(
+                [
+                    DefectTruth(
+                        "crack01",
+                        "crack",
+                        "pier1",
+                        [1.0, 2.0, 3.0],
+                        [0.0, -1.0, 0.0],
+                        1e-4,
+                        0.5,
+                        polylines_world=[[[1, 2, 3], [1.1, 2, 3]]],
+                        widths_m=[[0.001, 0.002]],
+                        length_m=0.1,
+                    )
+                ]
+            )
+        )
         w.write_file("mission.plan", '{"fileType": "Plan"}')
     return data
 
@@ -88,7 +125,9 @@ def test_written_log_reads_back_identical(tmp_path):
     for name, cal in _cams().items():
         back = log.camera(name)
         np.testing.assert_array_equal(back.T_body_cam, cal.T_body_cam)
-        assert back.intrinsics == cal.intrinsics and back.distortion_coefficients == cal.distortion_coefficients
+        assert (
+            back.intrinsics == cal.intrinsics and back.distortion_coefficients == cal.distortion_coefficients
+        )
         assert back.resolution == cal.resolution
     pairs = log.stereo_pairs()
     assert [p.t_ns for p in pairs] == [f[0] for f in data["frames"]]
@@ -111,7 +150,8 @@ def test_written_log_reads_back_identical(tmp_path):
 _KILLED_WRITER = textwrap.dedent("""
     import sys, numpy as np
     from flightlog import CameraCalibration, FlightLogWriter, ImuCalibration
-    cams = {c: CameraCalibration(np.eye(4), (320, 240), (200.0, 200.0, 160.0, 120.0)) for c in ("cam0", "cam1")}
+    cal = CameraCalibration(np.eye(4), (320, 240), (200.0, 200.0, 160.0, 120.0))
+    cams = {"cam0": cal, "cam1": cal}
     w = FlightLogWriter(sys.argv[1], cams, ImuCalibration())
     rng = np.random.default_rng(0)
     k = 0
@@ -130,7 +170,9 @@ _KILLED_WRITER = textwrap.dedent("""
 def test_log_of_a_killed_writer_reads_up_to_the_last_complete_frame(tmp_path):
     root = tmp_path / "log"
     env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[2]))
-    proc = subprocess.Popen([sys.executable, "-c", _KILLED_WRITER, str(root)], stdout=subprocess.PIPE, env=env)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _KILLED_WRITER, str(root)], stdout=subprocess.PIPE, env=env
+    )
     try:
         assert proc.stdout.readline().strip() == b"ready"
         time.sleep(0.3)
@@ -166,7 +208,9 @@ def test_log_cut_mid_line_keeps_every_complete_row(tmp_path):
 def test_reads_real_euroc(euroc_micro):
     log = FlightLog.open(euroc_micro)
     cam0 = log.camera("cam0")
-    assert cam0.resolution == (752, 480) and cam0.intrinsics == pytest.approx((458.654, 457.296, 367.215, 248.375))
+    assert cam0.resolution == (752, 480) and cam0.intrinsics == pytest.approx(
+        (458.654, 457.296, 367.215, 248.375)
+    )
     assert cam0.distortion_coefficients[0] == pytest.approx(-0.28340811)
     assert cam0.T_body_cam[0, 3] == pytest.approx(-0.0216401454975)
     imu_cal = log.imu_calibration
@@ -222,10 +266,10 @@ def test_bad_folders_are_reported_by_name(euroc_micro, tmp_path):
     with pytest.raises(LogError, match=first):
         stream.read(0)
     (root / "mav0" / "imu0" / "sensor.yaml").write_text("gyroscope_noise_density: [1, 2\n")
-    with pytest.raises(LogError, match="imu0/sensor.yaml"):
+    with pytest.raises(LogError, match=r"imu0/sensor\.yaml"):
         _ = log.imu_calibration
     (root / "mav0" / "imu0" / "data.csv").unlink()
-    with pytest.raises(LogError, match="imu0/data.csv"):
+    with pytest.raises(LogError, match=r"imu0/data\.csv"):
         FlightLog.open(root)
 
 
@@ -246,7 +290,10 @@ def test_evo_reads_the_ground_truth(euroc_micro, tmp_path):
     ape.process_data((ref, est))
     assert ape.get_statistic(metrics.StatisticsType.rmse) < 1e-6
     # A simulated log's ground truth, through the same path.
-    sim_gt = Trajectory(np.arange(5) * 50_000_000 + T0, np.random.default_rng(1).normal(size=(5, 3)),
-                        np.tile([1.0, 0, 0, 0], (5, 1)))
+    sim_gt = Trajectory(
+        np.arange(5) * 50_000_000 + T0,
+        np.random.default_rng(1).normal(size=(5, 3)),
+        np.tile([1.0, 0, 0, 0], (5, 1)),
+    )
     write_tum(tmp_path / "sim.tum", sim_gt)
     assert file_interface.read_tum_trajectory_file(str(tmp_path / "sim.tum")).num_poses == 5

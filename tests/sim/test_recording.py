@@ -41,7 +41,9 @@ def integrate_imu(t_ns, gyro, accel, R0: Rotation, p0, v0, gravity):
 @pytest.mark.parametrize("physics_hz", [200, 300])
 def test_noiseless_imu_integrates_to_the_logged_ground_truth(world, tmp_path, physics_hz):
     cfg = RecorderConfig(record_images=False, imu=ImuConfig(noise=False))
-    traj = ScriptedTrajectory(amplitude_m=(2.0, 1.0, 0.5), yaw_amplitude_rad=0.6, gimbal_pitch_amplitude_rad=0.4)
+    traj = ScriptedTrajectory(
+        amplitude_m=(2.0, 1.0, 0.5), yaw_amplitude_rad=0.6, gimbal_pitch_amplitude_rad=0.4
+    )
     with FlightRecorder(world, tmp_path / "log", cfg) as rec:
         traj.run(rec, 10.0, step_s=1.0 / physics_hz)
     log = FlightLog.open(tmp_path / "log")
@@ -49,8 +51,15 @@ def test_noiseless_imu_integrates_to_the_logged_ground_truth(world, tmp_path, ph
     assert len(imu) >= 2000 and np.array_equal(imu.t_ns, gt.trajectory.t_ns)
     assert np.all(np.diff(imu.t_ns) == 5_000_000)
     rot = gt.trajectory.rotations
-    R, p, _ = integrate_imu(imu.t_ns, imu.gyro_rad_s, imu.accel_m_s2, rot[0], gt.trajectory.p_world_body[0],
-                            gt.v_world[0], log.meta["gravity_m_s2"])
+    R, p, _ = integrate_imu(
+        imu.t_ns,
+        imu.gyro_rad_s,
+        imu.accel_m_s2,
+        rot[0],
+        gt.trajectory.p_world_body[0],
+        gt.v_world[0],
+        log.meta["gravity_m_s2"],
+    )
     assert np.linalg.norm(p - gt.trajectory.p_world_body[-1]) < 0.01
     assert (R.inv() * rot[-1]).magnitude() < 1e-3
     assert gt.trajectory.path_length_m() > 5.0  # it really moved
@@ -108,3 +117,29 @@ def test_bad_snapshots_are_skipped_and_the_rest_recorded(world, tmp_path, caplog
     log = FlightLog.open(tmp_path / "log")
     assert len(log.imu) == 41 and np.all(np.isfinite(log.imu.accel_m_s2))
     assert log.meta["skipped_snapshots"] == 2
+
+
+def test_records_the_sitl_vehicle(world, tmp_path):
+    """The recorder as a listener of the real simulation (vehicle on the ground, no MAVLink link)."""
+    from sim.clock import ClockConfig, ClockMode
+    from sim.config import SimConfig
+    from sim.simulation import Simulation
+
+    cfg = SimConfig(clock=ClockConfig(mode=ClockMode.LOCKSTEP), mavlink=None)
+    sim = Simulation(cfg, sky_visibility=world.sky_visibility)
+    rec = FlightRecorder(
+        world, tmp_path / "log", RecorderConfig(record_images=False, imu=ImuConfig(noise=False))
+    )
+    sim.add_listener(rec)
+    try:
+        sim.run_for(2.0)
+    finally:
+        sim.close()
+        rec.close()
+    log = FlightLog.open(tmp_path / "log")
+    assert len(log.imu) == 400
+    # Standing on the ground with a level head: the accelerometer reads gravity, the gyro nothing.
+    np.testing.assert_allclose(np.median(log.imu.accel_m_s2, axis=0), [0, 0, 9.81], atol=0.05)
+    assert np.abs(np.median(log.imu.gyro_rad_s, axis=0)).max() < 1e-3
+    tel = log.table("telemetry")
+    assert len(tel["timestamp"]) == 20 and np.all(np.isfinite(tel["lat_deg"]))

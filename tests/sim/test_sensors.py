@@ -117,14 +117,19 @@ def test_spall_label_mask_lands_on_its_projected_outline(world, renderer):
 
 def test_crack_labels_follow_the_crack_and_it_darkens_the_image(world, renderer):
     truth = world.defects_truth()
-    crack = next(c for c in truth.of_kind("crack")
-                 if c.max_width_m >= 0.0015 and abs(c.normal_world[2]) < 0.5 and c.extent_m < 1.0)
+    crack = next(
+        c
+        for c in truth.of_kind("crack")
+        if c.max_width_m >= 0.0015 and abs(c.normal_world[2]) < 0.5 and c.extent_m < 1.0
+    )
     T = head_looking_at(np.asarray(crack.centroid_world), np.asarray(crack.normal_world), 1.5)
     view = renderer.render(T)["cam0"]
     line = np.zeros(view.labels.shape, np.uint8)
     for poly in crack.polylines_world:
         px = _project(renderer, T, poly)
-        cv2.polylines(line, [np.round(px * 16).astype(np.int32).reshape(-1, 1, 2)], False, 1, 1, cv2.LINE_8, 4)
+        cv2.polylines(
+            line, [np.round(px * 16).astype(np.int32).reshape(-1, 1, 2)], False, 1, 1, cv2.LINE_8, 4
+        )
     dist = cv2.distanceTransform((1 - line).astype(np.uint8), cv2.DIST_L2, 5)
     on = (view.labels == 1) & (dist < 25)  # other cracks may be in view further away
     assert on.sum() > 100
@@ -153,14 +158,18 @@ def test_the_same_surface_looks_the_same_in_both_cameras(world, renderer):
     views = renderer.render(T)
     z = views["cam0"].depth_m.ravel()
     ok = np.nonzero(z > 0)[0][::37]
-    cal0, cal1 = renderer.calibrations["cam0"], renderer.calibrations["cam1"]
+    cal0 = renderer.calibrations["cam0"]
     p_c0 = renderer.rays["cam0"].dirs_cam[ok] * (z[ok] / renderer.rays["cam0"].dirs_cam[ok, 2])[:, None]
     T_wc0 = T @ cal0.T_body_cam
     p_w = p_c0 @ T_wc0[:3, :3].T + T_wc0[:3, 3]
     px1 = _project(renderer, T, p_w, "cam1")
     inside = (px1[:, 0] > 1) & (px1[:, 0] < 750) & (px1[:, 1] > 1) & (px1[:, 1] < 478)
-    r1 = cv2.remap(views["cam1"].radiance, px1[inside, 0].astype(np.float32).reshape(-1, 1),
-                   px1[inside, 1].astype(np.float32).reshape(-1, 1), cv2.INTER_LINEAR).ravel()
+    r1 = cv2.remap(
+        views["cam1"].radiance,
+        px1[inside, 0].astype(np.float32).reshape(-1, 1),
+        px1[inside, 1].astype(np.float32).reshape(-1, 1),
+        cv2.INTER_LINEAR,
+    ).ravel()
     r0 = views["cam0"].radiance.ravel()[ok][inside]
     assert inside.sum() > 2000
     assert np.corrcoef(r0, r1)[0, 1] > 0.85
@@ -232,8 +241,15 @@ def test_head_kinematics_match_finite_differences():
 def test_imu_noise_matches_the_configured_densities():
     cfg = ImuConfig()
     imu = ImuModel(cfg, seed=5)
-    head = head_state(ScriptedTrajectory(amplitude_m=(0, 0, 0), yaw_amplitude_rad=0, tilt_amplitude_rad=0,
-                                         gimbal_pitch_amplitude_rad=0, gimbal_yaw_amplitude_rad=0).snapshot(0))
+    head = head_state(
+        ScriptedTrajectory(
+            amplitude_m=(0, 0, 0),
+            yaw_amplitude_rad=0,
+            tilt_amplitude_rad=0,
+            gimbal_pitch_amplitude_rad=0,
+            gimbal_yaw_amplitude_rad=0,
+        ).snapshot(0)
+    )
     n = 40_000
     s = [imu.sample(head) for _ in range(n)]
     gyro = np.array([x.gyro_rad_s - x.gyro_true_rad_s - x.gyro_bias_rad_s for x in s])
@@ -241,10 +257,12 @@ def test_imu_noise_matches_the_configured_densities():
     bg = np.diff(np.array([x.gyro_bias_rad_s for x in s]), axis=0)
     ba = np.diff(np.array([x.accel_bias_m_s2 for x in s]), axis=0)
     rate = cfg.rate_hz
-    for est, want in ((gyro.std(0), cfg.gyroscope_noise_density * np.sqrt(rate)),
-                      (acc.std(0), cfg.accelerometer_noise_density * np.sqrt(rate)),
-                      (bg.std(0), cfg.gyroscope_random_walk / np.sqrt(rate)),
-                      (ba.std(0), cfg.accelerometer_random_walk / np.sqrt(rate))):
+    for est, want in (
+        (gyro.std(0), cfg.gyroscope_noise_density * np.sqrt(rate)),
+        (acc.std(0), cfg.accelerometer_noise_density * np.sqrt(rate)),
+        (bg.std(0), cfg.gyroscope_random_walk / np.sqrt(rate)),
+        (ba.std(0), cfg.accelerometer_random_walk / np.sqrt(rate)),
+    ):
         np.testing.assert_allclose(est, want, rtol=0.1)
     # Gravity: at rest the accelerometer reads +g up in the level head frame.
     np.testing.assert_allclose(s[0].accel_true_m_s2, [0, 0, cfg.gravity_m_s2], atol=1e-9)

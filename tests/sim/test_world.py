@@ -44,7 +44,9 @@ def test_structure_export_matches_the_planner_format(world, tmp_path):
     assert len(names) == len(s["elements"])
     # Piers stand on the ground, caps on piers, girders under the deck.
     by = {e["name"]: e for e in s["elements"]}
-    assert by["pier1"]["base_z_m"] == 0.0 and by["pier1"]["top_z_m"] == pytest.approx(by["pier1_cap"]["base_z_m"])
+    assert by["pier1"]["base_z_m"] == 0.0 and by["pier1"]["top_z_m"] == pytest.approx(
+        by["pier1_cap"]["base_z_m"]
+    )
     assert by["girder1"]["top_z_m"] == pytest.approx(by["deck"]["base_z_m"])
 
 
@@ -63,7 +65,7 @@ def test_world_yaml_round_trip_rebuilds_the_same_world(world, tmp_path):
 def test_bad_world_yaml_names_the_file(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("bridge: {length_m: -3}\n")
-    with pytest.raises(ValueError, match="bad.yaml"):
+    with pytest.raises(ValueError, match=r"bad\.yaml"):
         WorldConfig.from_yaml(bad)
     bad.write_text("bridge: [unclosed\n")
     with pytest.raises(ValueError, match="not valid YAML"):
@@ -100,7 +102,9 @@ def test_defect_ground_truth_is_complete_and_in_range(world):
         dist = (pts - np.asarray(s.centroid_world)) @ np.asarray(s.normal_world)
         assert np.abs(dist).max() < 1e-6
     # A mix the detector can be tested on: visible ones and some below the limit at 1.5 m standoff.
-    assert sum(c.max_width_m >= 0.001 for c in cracks) >= 10 and sum(c.max_width_m < 0.001 for c in cracks) >= 3
+    assert (
+        sum(c.max_width_m >= 0.001 for c in cracks) >= 10 and sum(c.max_width_m < 0.001 for c in cracks) >= 3
+    )
     assert sum(s.extent_m >= 0.05 for s in spalls) >= 8 and sum(s.extent_m < 0.05 for s in spalls) >= 2
     assert any(s.rebar_exposed for s in spalls)
     assert len({d.element for d in truth.defects}) >= 5
@@ -122,7 +126,9 @@ def test_spalls_are_real_depressions_in_the_mesh(world):
             continue
         assert t[0] - 1.0 == pytest.approx(g["depth"][iv, iu], abs=2e-4)
     truth = {d.id: d for d in world.defects_truth().defects}
-    assert truth[world.spalls[0].id].max_depth_m == pytest.approx(world._spall_geometry[world.spalls[0].id]["depth"].max())
+    assert truth[world.spalls[0].id].max_depth_m == pytest.approx(
+        world._spall_geometry[world.spalls[0].id]["depth"].max()
+    )
 
 
 def test_sky_visibility_drops_under_the_deck(world):
@@ -130,6 +136,9 @@ def test_sky_visibility_drops_under_the_deck(world):
     open_field = world.sky_visibility(np.array([0.0, 0.0, 2.0]))
     under = world.sky_visibility(np.array([(deck.x0 + deck.x1) / 2 + 1.0, (deck.y0 + deck.y1) / 2, 3.0]))
     assert open_field > 0.8 and under < 0.4 and under < open_field
-    assert world.sky_visibility(np.array([(deck.x0 + deck.x1) / 2, (deck.y0 + deck.y1) / 2, deck.z0 + 0.1])) == 0.0
+    assert (
+        world.sky_visibility(np.array([(deck.x0 + deck.x1) / 2, (deck.y0 + deck.y1) / 2, deck.z0 + 0.1]))
+        == 0.0
+    )
     with pytest.raises(ValueError, match="not finite"):
         world.sky_visibility(np.array([np.nan, 0.0, 1.0]))
