@@ -113,7 +113,7 @@ def _sample_path(cfg: SyntheticFlightConfig, revisit: bool) -> tuple[np.ndarray,
     return t_ns, np.asarray(pos), np.asarray(yaw)
 
 
-def _add_drift(
+def add_vio_drift(
     gt: list[gtsam.Pose3], cfg: SyntheticFlightConfig, rng: np.random.Generator
 ) -> list[gtsam.Pose3]:
     out = [gt[0]]
@@ -159,7 +159,7 @@ def make_flight(cfg: SyntheticFlightConfig | None = None, revisit: bool = True) 
     R = Rotation.from_euler("z", yaw[:, None])
     gt = Trajectory.from_rotations(t_ns, pos, R)
     gt_poses = poses_from_trajectory(gt)
-    vio_poses = _add_drift(gt_poses, cfg, rng)
+    vio_poses = add_vio_drift(gt_poses, cfg, rng)
     vio = Trajectory.from_matrices(t_ns, np.stack([P.matrix() for P in vio_poses]))
     # key frames by travelled distance
     kf, acc = [0], 0.0
