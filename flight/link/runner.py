@@ -394,5 +394,3 @@ def load_sorties(plan_path: Path | str, only: int | None = None) -> list[tuple[s
             raise LinkError(f"{plan_path}: sortie plan '{name}' listed in it is missing")
         out.append((str(path), first if path == plan_path else read_plan(path)))
     return out
-
-

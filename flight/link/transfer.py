@@ -43,6 +43,7 @@ _STORED_LOSSY_ABS = {
 }
 
 Progress = Callable[[int, int], None]
+DOWNLOAD_WINDOW = 8  # item requests in flight during a read-back
 
 
 def _send_item(link: VehicleLink, seq: int, item: MissionItem, mission_type: int, as_int: bool) -> None:
@@ -169,30 +170,41 @@ def download(
             break
     if count is None:
         raise LinkLostError(f"{what}: no MISSION_COUNT after {cfg.max_retries + 1} requests")
-    out: list[MissionItem] = []
-    for seq in range(count):
-        for _ in range(cfg.max_retries + 1):
-            link.mav.mission_request_int_send(link.target_system, link.target_component, seq, mission_type)
-            msg = link.wait_for(
-                ("MISSION_ITEM_INT", "MISSION_ACK"),
-                cfg.item_timeout_s,
-                lambda m, s=seq: _for_type(mission_type)(m) and (m.get_type() == "MISSION_ACK" or m.seq == s),
-            )
-            if msg is not None:
-                break
-        else:
-            raise LinkLostError(
-                f"{what}: no answer for item {seq} of {count} after {cfg.max_retries + 1} requests"
-            )
+    got: dict[int, MissionItem] = {}
+    asked: dict[int, float] = {}
+    silent = 0
+    while len(got) < count:
+        now = time.monotonic()
+        window = [q for q in range(count) if q not in got][:DOWNLOAD_WINDOW]
+        for q in window:  # several requests in flight: the vehicle answers each on its own
+            if now - asked.get(q, -math.inf) >= cfg.item_timeout_s:
+                link.mav.mission_request_int_send(link.target_system, link.target_component, q, mission_type)
+                asked[q] = now
+        msg = link.wait_for(
+            ("MISSION_ITEM_INT", "MISSION_ACK"),
+            cfg.item_timeout_s,
+            lambda m: _for_type(mission_type)(m) and (m.get_type() == "MISSION_ACK" or 0 <= m.seq < count),
+        )
+        if msg is None:
+            silent += 1
+            if silent > cfg.max_retries:
+                raise LinkLostError(
+                    f"{what}: no answer for item {window[0]} of {count} after {cfg.max_retries + 1} requests"
+                )
+            continue
+        silent = 0
         if msg.get_type() == "MISSION_ACK":
+            first = window[0] if window else count
             raise MissionTransferError(
                 what,
-                f"the vehicle aborted at item {seq} of {count} ({RESULT_NAMES.get(msg.type, msg.type)})",
-                seq=seq,
+                f"the vehicle aborted at item {first} of {count} ({RESULT_NAMES.get(msg.type, msg.type)})",
+                seq=first,
             )
-        out.append(from_int_fields(msg))
-        if progress is not None:
-            progress(seq + 1, count)
+        if msg.seq not in got:
+            got[msg.seq] = from_int_fields(msg)
+            if progress is not None:
+                progress(len(got), count)
+    out = [got[q] for q in range(count)]
     link.mav.mission_ack_send(
         link.target_system, link.target_component, mav.MAV_MISSION_ACCEPTED, mission_type
     )

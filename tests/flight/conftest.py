@@ -104,7 +104,7 @@ def one_pier(example_bridge: Structure) -> Structure:
     return Structure.model_validate(d)
 
 
-def small_config() -> FlightConfig:
+def _small_config() -> FlightConfig:
     """A coarse, quick inspection (6 mm/px with the sim camera): few passes, short flights."""
     cfg = FlightConfig()
     cfg.planner.gsd_mm = 6.0
@@ -115,4 +115,21 @@ def small_config() -> FlightConfig:
 
 @pytest.fixture(scope="session")
 def planned_one_pier(one_pier: Structure):
-    return plan_inspection(one_pier, sim_stereo_camera(), small_config())
+    return plan_inspection(one_pier, sim_stereo_camera(), _small_config())
+
+
+@pytest.fixture
+def small_config() -> FlightConfig:
+    return _small_config()
+
+
+@pytest.fixture(scope="session")
+def short_pier(example_bridge: Structure) -> Structure:
+    """A low pier (0.9 x 1.8 m, 2.5 m tall) near home: a short flight for the recording test."""
+    d = example_bridge.model_dump()
+    pier = next(e for e in d["elements"] if e["name"] == "pier1")
+    pier["footprint"] = [(4.0, 6.0), (4.9, 6.0), (4.9, 7.8), (4.0, 7.8)]
+    pier["top_z_m"] = 2.5
+    d["elements"] = [pier]
+    d.pop("water", None)
+    return Structure.model_validate(d)
