@@ -37,6 +37,7 @@ class MissionExecutor:
         self._last_track_end: np.ndarray | None = None
         self._last_velocity = np.zeros(3)
         self._land_after_goto: np.ndarray | None = None
+        self._last_reached = -1
 
     @property
     def items(self) -> list[MissionItem]:
@@ -165,7 +166,7 @@ class MissionExecutor:
         if not self.complete:
             self.complete = True
             last = len(self.items) - 1
-            if last >= 1:
+            if last >= 1 and self._last_reached != last:  # trailing DO_ items: report the end too
                 self.ap.on_item_reached(last)
             self.ap.announce("Mission complete", "info")
         self.behaviour = Hold(self.ap.stop_point()) if not self.ap.landed else None
@@ -187,6 +188,7 @@ class MissionExecutor:
             elif not isinstance(self.behaviour, Hold):
                 self._last_track_end = None  # after a landing or RTL, start from where we are
             ap.on_item_reached(i)
+            self._last_reached = i
             nxt = self._find_nav(i + 1)
             if nxt is None:
                 self._finish()

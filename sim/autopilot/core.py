@@ -360,7 +360,7 @@ class Autopilot:
             return False, "Takeoff: only in GUIDED"
         if not self.armed:
             return False, "Takeoff: not armed"
-        if not self.landed:
+        if not self.landed or isinstance(self.behaviour, Takeoff):
             return False, "Takeoff: already flying"
         self.behaviour = Takeoff(self, max(alt_above_home_m, 1.0))
         self.announce(f"Takeoff to {max(alt_above_home_m, 1.0):.1f} m", "info")
@@ -642,8 +642,8 @@ class Autopilot:
             self.disarm()
             return
         delay = self.params["DISARM_DELAY"]
-        climbing = isinstance(self.behaviour, Takeoff) or isinstance(self.executor.behaviour, Takeoff)
-        if delay > 0 and not climbing and self.t_s - self._landed_since >= delay:
+        active = self.executor.behaviour if self.mode is CopterMode.AUTO else self.behaviour
+        if delay > 0 and not isinstance(active, Takeoff) and self.t_s - self._landed_since >= delay:
             self.announce("Auto disarm: landed", "info")
             self.disarm()
 

@@ -332,7 +332,7 @@ class MavlinkServer:
                 return mav.MAV_RESULT_DENIED
             interval = self.streams.interval_s.get(name, 0.0)
             self._send(
-                mav.MAVLink_message_interval_message(int(p1), int(interval * 1e6) if interval else -1), peer
+                mav.MAVLink_message_interval_message(int(p1), round(interval * 1e6) if interval else -1), peer
             )
             return ok
         if c == mav.MAV_CMD_REQUEST_MESSAGE:
@@ -478,8 +478,8 @@ class MavlinkServer:
             0,
             0,
             0,
-            int(lat * 1e7),
-            int(lon * 1e7),
+            round(lat * 1e7),
+            round(lon * 1e7),
             float(alt),
         )
 

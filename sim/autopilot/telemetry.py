@@ -186,7 +186,7 @@ class TelemetryBuilder:
             v = fix.v_world
             speed = math.hypot(v[0], v[1])
             cog = int(compass_deg(math.atan2(v[1], v[0])) * 100) % 36000 if speed > 0.2 else 0
-            lat_i, lon_i, alt_mm = int(lat * 1e7), int(lon * 1e7), int(alt * 1000)
+            lat_i, lon_i, alt_mm = round(lat * 1e7), round(lon * 1e7), int(alt * 1000)
         else:
             lat_i = lon_i = alt_mm = cog = 0
             speed = 0.0
@@ -218,8 +218,8 @@ class TelemetryBuilder:
         hdg = int(compass_deg(ap.yaw_now) * 100) % 36000
         return mav.MAVLink_global_position_int_message(
             self.time_boot_ms,
-            int(lat * 1e7),
-            int(lon * 1e7),
+            round(lat * 1e7),
+            round(lon * 1e7),
             int(alt * 1000),
             rel_mm,
             int(v[0] * 100),
@@ -315,8 +315,8 @@ class TelemetryBuilder:
         lat, lon, alt = ap.home_geodetic()
         p = enu_to_ned(ap.home_world)
         return mav.MAVLink_home_position_message(
-            int(lat * 1e7),
-            int(lon * 1e7),
+            round(lat * 1e7),
+            round(lon * 1e7),
             int(alt * 1000),
             *map(float, p),
             [1.0, 0.0, 0.0, 0.0],
@@ -332,9 +332,7 @@ class TelemetryBuilder:
         air = float(np.linalg.norm(veh.s[3:6] - veh.s[13:16]))
         ground = math.hypot(ap.v_est[0], ap.v_est[1])
         throttle = (
-            round(100 * veh.controller.last_thrust_n / veh.cfg.airframe.max_total_thrust_n)
-            if ap.armed
-            else 0
+            round(100 * veh.controller.last_thrust_n / veh.cfg.airframe.max_total_thrust_n) if ap.armed else 0
         )
         _, _, alt = ap.origin.to_geodetic(ap.p_est)
         return mav.MAVLink_vfr_hud_message(

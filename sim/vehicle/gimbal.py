@@ -38,17 +38,13 @@ class _SlewAxis:
 
     def step(self, dt: float) -> None:
         err = min(max(self.target, self.lo), self.hi) - self.angle
-        # Speed from which the axis can still stop at the target, in the direction of the error.
-        v_stop = math.copysign(math.sqrt(2.0 * self.max_accel * abs(err)), err)
-        v_des = min(max(v_stop, -self.max_rate), self.max_rate)
-        if abs(err) < 0.5 * self.max_accel * dt * dt:
-            v_des = err / dt
-        dv = min(max(v_des - self.rate, -self.max_accel * dt), self.max_accel * dt)
-        self.rate += dv
+        # Fastest speed that can still stop at the target decelerating a*dt per step (the
+        # discrete-time bang-bang profile), never more than reaches the target this step.
+        a_dt = self.max_accel * dt
+        v_stop = a_dt * (math.sqrt(0.25 + 2.0 * abs(err) / (a_dt * dt)) - 0.5)
+        v_des = math.copysign(min(self.max_rate, v_stop, abs(err) / dt), err)
+        self.rate += min(max(v_des - self.rate, -a_dt), a_dt)
         self.angle += self.rate * dt
-        if self.angle < self.lo or self.angle > self.hi:
-            self.angle = min(max(self.angle, self.lo), self.hi)
-            self.rate = 0.0
 
 
 class Gimbal:

@@ -63,10 +63,12 @@ class GpsReceiver:
 
     def update(self, t_s: float, p_true: np.ndarray, v_true: np.ndarray) -> GpsFix | None:
         """Advance to sim time t (s since start); returns a new fix when one is due."""
-        if t_s < self._next_s:
+        if t_s < self._next_s - 1e-9:
             return None
         dt = self._period_s if self._next_s > 0 else 0.0
-        self._next_s = t_s + self._period_s
+        self._next_s += self._period_s  # on a fixed grid
+        if self._next_s <= t_s:
+            self._next_s = t_s + self._period_s
         visibility = 1.0 if self.sky_visibility is None else float(self.sky_visibility(p_true))
         visibility = min(max(visibility if math.isfinite(visibility) else 0.0, 0.0), 1.0)
         sats = 0 if self.lost else round(self.cfg.satellites_open_sky * visibility)
