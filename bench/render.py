@@ -37,7 +37,7 @@ def inspection_poses(world: BridgeWorld, n: int) -> list[np.ndarray]:
             T[:3, :3] = Rotation.from_euler("ZY", [np.pi / 2, 0.0]).as_matrix()
             T[:3, 3] = pier.to_world(np.array(0.2 + 0.5 * s), np.array(1.5 + 2 * s)) + 1.5 * pier.normal
         elif k < n * 0.9:  # under the deck between girders, looking up
-            T[:3, :3] = Rotation.from_euler("ZY", [0.0, np.pi / 2]).as_matrix()
+            T[:3, :3] = Rotation.from_euler("ZY", [0.0, -np.pi / 2]).as_matrix()  # pitch up 90 deg
             T[:3, 3] = [deck.x0 + 2 + 6 * s, (deck.y0 + deck.y1) / 2, deck.z0 - 1.5]
         else:  # a wide view of the bridge
             T[:3, :3] = Rotation.from_euler("ZY", [1.0, 0.1]).as_matrix()

@@ -46,6 +46,7 @@ log = logging.getLogger(__name__)
 
 _SKY_MASK_ELEVATION_RAD = np.deg2rad(10.0)  # GNSS elevation mask for sky visibility
 _ANTENNA_HEIGHT_M = 0.05
+_INSPECTION_STANDOFFS_M = (0.01, 0.4, 0.8, 1.2, 1.6)  # free space in front of a defect
 # Relative chance per m^2 that a defect lies on an element of this kind (piers, caps and girders
 # take the most water and load; the abutments' large faces would otherwise get most defects).
 _DEFECT_WEIGHT = {"pier": 2.0, "pier_cap": 2.5, "girder": 1.5, "deck": 1.0, "abutment": 0.4}
@@ -155,16 +156,24 @@ class BridgeWorld:
                 return el
         raise KeyError(name)
 
-    def _exposed(self, face: Face, u: np.ndarray, v: np.ndarray, margin_m: float = 0.05) -> np.ndarray:
-        """Whether surface points are open to the air (not covered by another element)."""
-        p = face.to_world(np.asarray(u, float), np.asarray(v, float)) + 0.01 * face.normal
-        p = p.reshape(-1, 3)
-        ok = np.ones(len(p), dtype=bool)
-        for el in self.elements:
-            if el.name != face.element:
-                ok &= ~el.contains(p, margin_m)
-        ok &= p[:, 2] > GROUND_Z_M + margin_m
+    def _exposed(self, face: Face, u: np.ndarray, v: np.ndarray, margin_m: float = 0.05,
+                 standoffs_m: tuple[float, ...] = (0.01,)) -> np.ndarray:
+        """Whether surface points are open to the air: the points `standoffs_m` out along the normal
+        are inside no other element and above the ground."""
+        base = face.to_world(np.asarray(u, float), np.asarray(v, float)).reshape(-1, 3)
+        ok = np.ones(len(base), dtype=bool)
+        for d in standoffs_m:
+            p = base + d * face.normal
+            for el in self.elements:
+                if el.name != face.element:
+                    ok &= ~el.contains(p, margin_m)
+            ok &= p[:, 2] > GROUND_Z_M + margin_m
         return ok
+
+    def _inspectable(self, face: Face, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Exposed and seen square-on from an inspection standoff (the space in front of it is free):
+        defects go where a drone can look at them."""
+        return self._exposed(face, u, v, standoffs_m=_INSPECTION_STANDOFFS_M)
 
     def _host_faces(self) -> list[Face]:
         allowed = set(self.config.defects.on_elements)
@@ -179,7 +188,7 @@ class BridgeWorld:
             if not len(us) or not len(vs):
                 continue
             U, V = np.meshgrid(us, vs)
-            ok = self._exposed(f, U.ravel(), V.ravel())
+            ok = self._inspectable(f, U.ravel(), V.ravel())
             if ok.any():
                 faces.append(f)
                 samples.append(np.stack([U.ravel()[ok], V.ravel()[ok]], 1))
@@ -191,7 +200,7 @@ class BridgeWorld:
         if u0 < m or v0 < m or u1 > face.size_u_m - m or v1 > face.size_v_m - m:
             return False
         uu, vv = np.meshgrid(np.linspace(u0, u1, 5), np.linspace(v0, v1, 5))
-        if not self._exposed(face, uu.ravel(), vv.ravel()).all():
+        if not self._inspectable(face, uu.ravel(), vv.ravel()).all():
             return False
         for f, (a0, b0, a1, b1) in taken:
             if f == face.index and not (u1 + 0.05 < a0 or a1 + 0.05 < u0 or v1 + 0.05 < b0 or b1 + 0.05 < v0):

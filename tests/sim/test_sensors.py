@@ -33,7 +33,8 @@ def head_looking_at(target: np.ndarray, normal: np.ndarray, standoff_m: float) -
     if abs(n[2]) < 0.5:
         R = Rotation.from_euler("ZY", [np.arctan2(-n[1], -n[0]), 0.0])
     else:
-        R = Rotation.from_euler("ZY", [0.0, np.pi / 2 if n[2] < 0 else -np.pi / 2])
+        pitch = np.pi / 2 if n[2] < 0 else -np.pi / 2  # look up at an underside, down at a top
+        R = Rotation.from_euler("ZY", [0.0, -pitch])
     cam0_in_head = StereoConfig().calibrations()["cam0"].T_body_cam[:3, 3]
     T = np.eye(4)
     T[:3, :3] = R.as_matrix()
