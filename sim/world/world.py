@@ -156,8 +156,14 @@ class BridgeWorld:
                 return el
         raise KeyError(name)
 
-    def _exposed(self, face: Face, u: np.ndarray, v: np.ndarray, margin_m: float = 0.05,
-                 standoffs_m: tuple[float, ...] = (0.01,)) -> np.ndarray:
+    def _exposed(
+        self,
+        face: Face,
+        u: np.ndarray,
+        v: np.ndarray,
+        margin_m: float = 0.05,
+        standoffs_m: tuple[float, ...] = (0.01,),
+    ) -> np.ndarray:
         """Whether surface points are open to the air: the points `standoffs_m` out along the normal
         are inside no other element and above the ground."""
         base = face.to_world(np.asarray(u, float), np.asarray(v, float)).reshape(-1, 3)
