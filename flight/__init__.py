@@ -1,12 +1,12 @@
 """Inspection mission planning, QGroundControl .plan files, and flying over MAVLink.
 
-    from flight import load_structure, sim_stereo_camera, FlightConfig, plan_inspection
-    plan = plan_inspection(load_structure("structure.yaml"), sim_stereo_camera(), FlightConfig())
-    plan.save("out/mission.plan")           # .plan per sortie, .waypoints, coverage PNG + CSV
+from flight import load_structure, sim_stereo_camera, FlightConfig, plan_inspection
+plan = plan_inspection(load_structure("structure.yaml"), sim_stereo_camera(), FlightConfig())
+plan.save("out/mission.plan")           # .plan per sortie, .waypoints, coverage PNG + CSV
 
-    from flight.link import VehicleLink, MissionRunner, load_sorties
-    link = VehicleLink.connect("udpin:0.0.0.0:14550")
-    MissionRunner(link, load_sorties("out/mission.plan"), structure, FlightConfig()).run()
+from flight.link import VehicleLink, MissionRunner, load_sorties
+link = VehicleLink.connect("udpin:0.0.0.0:14550")
+MissionRunner(link, load_sorties("out/mission.plan"), structure, FlightConfig()).run()
 """
 
 from flight.camera import PlanningCamera, camera_from_name, inspection_20mp_camera, sim_stereo_camera

@@ -405,6 +405,23 @@ class VehicleLink:
         raise CommandFailedError(f"set {name}={value}", "no PARAM_VALUE", f"{self.cfg.max_retries + 1} tries")
 
 
+def _device_and_baud(url: str) -> tuple[str, int]:
+    """pymavlink's device string and baud rate: `serial:/dev/ttyUSB0:57600` and MAVProxy's
+    `/dev/ttyUSB0,57600` are accepted besides pymavlink's own forms (udpin:, udpout:, tcp:, ...)."""
+    baud = 57600
+    if url.startswith("serial:"):
+        rest = url.removeprefix("serial:")
+        dev, _, b = rest.rpartition(":")
+        if dev and b.isdigit():
+            return dev, int(b)
+        return rest, baud
+    if "," in url and url.split(":", 1)[0] not in ("udp", "udpin", "udpout", "tcp", "tcpin", "udpbcast"):
+        dev, _, b = url.rpartition(",")
+        if b.isdigit():
+            return dev, int(b)
+    return url, baud
+
+
 def _param_id(m) -> str:
     raw = m.param_id
     if isinstance(raw, bytes):

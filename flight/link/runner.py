@@ -215,11 +215,21 @@ class MissionRunner:
                     )
                 )
         if bundle.fence_polygons or bundle.fence_circles:
-            try:
-                link.command(mav.MAV_CMD_DO_FENCE_ENABLE, 1, name="enable fence", retries=3)
-                out.append(Check("fence enabled", True, "DO_FENCE_ENABLE accepted"))
-            except LinkError as exc:
-                out.append(Check("fence enabled", False, str(exc)))
+            if link.state.is_px4:
+                action = link.get_param("GF_ACTION")
+                out.append(
+                    Check(
+                        "fence enabled",
+                        action is not None and action > 0,
+                        f"GF_ACTION {action:g}" if action is not None else "no GF_ACTION parameter",
+                    )
+                )
+            else:
+                try:
+                    link.command(mav.MAV_CMD_DO_FENCE_ENABLE, 1, name="enable fence", retries=3)
+                    out.append(Check("fence enabled", True, "DO_FENCE_ENABLE accepted"))
+                except LinkError as exc:
+                    out.append(Check("fence enabled", False, str(exc)))
         return out
 
     def _restore_params(self) -> None:
@@ -253,14 +263,26 @@ class MissionRunner:
         if bad:
             raise PreflightError([f"{c.name}: {c.detail}" for c in bad])
         res.battery_start_pct = link.state.battery_pct
-        if link.state.is_ardupilot:
-            link.set_mode("GUIDED")
-        link.arm()
-        self._say("  armed; starting the mission (it takes off by itself)")
-        link.command(mav.MAV_CMD_MISSION_START, 0, 0, name="start mission", retries=5)
+        try:
+            if link.state.is_ardupilot:
+                link.set_mode("GUIDED")
+            link.arm()
+            self._say("  armed; starting the mission (it takes off by itself)")
+            link.command(mav.MAV_CMD_MISSION_START, 0, 0, name="start mission", retries=5)
+        except (KeyboardInterrupt, LinkError):
+            self._disarm_if_on_ground()
+            raise
         self._watch(res, bundle, items, k, n_sorties)
         res.battery_end_pct = link.state.battery_pct
         return res
+
+    def _disarm_if_on_ground(self) -> None:
+        """After a failed start: do not leave the vehicle armed on the ground."""
+        link = self.link
+        with contextlib.suppress(Exception):
+            link.pump(0.5)
+            if link.state.armed and link.state.relative_alt_m < 0.5:
+                link.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 0, name="disarm", retries=3)
 
     def _print_checks(self, checks: list[Check]) -> None:
         t = Table(title="Preflight", show_header=False)

@@ -263,7 +263,7 @@ class CoverageReport:
             f"{_pct(self.coverage_of_reachable)} of reachable, {_pct(self.coverage_of_total)} of target "
             f"at <= {self.gsd_m * 1000:.1f} mm/px, >= {self.min_views} views"
         )
-        bx.legend(loc="lower right", fontsize=8)
+        bx.legend(loc="upper center", bbox_to_anchor=(0.5, -0.08), ncol=3, fontsize=8)
         fig.tight_layout()
         fig.savefig(path, dpi=110)
         plt.close(fig)

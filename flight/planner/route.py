@@ -117,27 +117,37 @@ class SortieBuilder:
                 "comes too close to the structure"
             )
 
-    def _transit_leg(self, a: np.ndarray, b: np.ndarray, entry: bool = False) -> Leg:
+    def _transit_leg(self, a: np.ndarray, b: np.ndarray, entry: bool = False, leave: bool = False) -> Leg:
         pc = self.ctx.config.planner
         pts = self.transits.route(a, b)
-        if pc.entrance_altitude_m is not None and entry:
-            pts = self._via_entrance(pts)
+        if pc.entrance_altitude_m is not None and (entry or leave):
+            pts = self._entrance_exit(a, b, pts, entry, leave)
         length = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
         v = pc.transit_speed_m_s if length >= pc.fast_transit_min_m else pc.inspection_speed_m_s
         return Leg("transit", pts, v, path_cost(pts, v, self.ctx.config.vehicle))
 
-    def _via_entrance(self, pts: np.ndarray) -> np.ndarray:
-        """QGroundControl's entrance altitude: arrive above the pass start and descend to it."""
+    def _entrance_exit(
+        self, a: np.ndarray, b: np.ndarray, pts: np.ndarray, entry: bool, leave: bool
+    ) -> np.ndarray:
+        """QGroundControl's entrance/exit altitude: climb straight up to it when leaving a structure
+        scan, arrive above the next scan's start at it and descend straight down (each only when
+        that vertical leg keeps the clearance)."""
         pc = self.ctx.config.planner
-        b = pts[-1]
-        above = np.array([b[0], b[1], self.home[2] + pc.entrance_altitude_m])
-        if not self.transits.segment_ok(above, b, pc.min_clearance_m):
+        z = self.home[2] + float(pc.entrance_altitude_m)  # type: ignore[arg-type]
+        start, end = a, b
+        above_a, above_b = np.array([a[0], a[1], z]), np.array([b[0], b[1], z])
+        if leave and self.transits.segment_ok(a, above_a, pc.min_clearance_m):
+            start = above_a
+        if entry and self.transits.segment_ok(above_b, b, pc.min_clearance_m):
+            end = above_b
+        if start is a and end is b:
             return pts
         try:
-            head = self.transits.route(pts[0], above)
+            mid = self.transits.route(start, end)
         except PlanningError:
             return pts
-        return np.vstack([head, b[None]])
+        parts = ([a[None]] if start is not a else []) + [mid] + ([b[None]] if end is not b else [])
+        return np.vstack(parts)
 
     def _pass_leg(self, p: Pass) -> Leg:
         v = self.ctx.config.vehicle
@@ -170,10 +180,10 @@ class SortieBuilder:
         )
         return s
 
-    def _close(self, s: Sortie, here: np.ndarray) -> None:
+    def _close(self, s: Sortie, here: np.ndarray, leave: bool = False) -> None:
         pc = self.ctx.config.planner
         v = self.ctx.config.vehicle
-        s.legs.append(self._transit_leg(here, self.top))
+        s.legs.append(self._transit_leg(here, self.top, leave=leave))
         s.legs.append(
             Leg(
                 "land",
@@ -193,8 +203,9 @@ class SortieBuilder:
         n_items = BASE_ITEMS
         prev_group = None
         for p in ordered:
-            entry = p.group != prev_group
-            t_in = self._transit_leg(here, p.start, entry=entry)
+            entry = p.group != prev_group and p.group.startswith("scan:")
+            leave = prev_group is not None and prev_group != p.group and prev_group.startswith("scan:")
+            t_in = self._transit_leg(here, p.start, entry=entry, leave=leave)
             leg = self._pass_leg(p)
             add_items = self.item_count(p) + len(t_in.points) - 2
             back = self._return_cost(
@@ -202,13 +213,13 @@ class SortieBuilder:
             )
             too_much = used + t_in.cost.energy_wh + leg.cost.energy_wh + back.energy_wh > usable
             if (too_much or n_items + add_items > limit) and len(cur.legs) > 1:
-                self._close(cur, here)
+                self._close(cur, here, leave=prev_group is not None and prev_group.startswith("scan:"))
                 sorties.append(cur)
                 cur = self._open(len(sorties) + 1)
                 here = self.top.copy()
                 used = cur.cost.energy_wh
                 n_items = BASE_ITEMS
-                t_in = self._transit_leg(here, p.start, entry=True)
+                t_in = self._transit_leg(here, p.start, entry=p.group.startswith("scan:"))
                 add_items = self.item_count(p) + len(t_in.points) - 2
                 if n_items + add_items > limit:
                     raise PlanningError(
@@ -226,7 +237,7 @@ class SortieBuilder:
             n_items += add_items
             here = p.end.copy()
             prev_group = p.group
-        self._close(cur, here)
+        self._close(cur, here, leave=prev_group is not None and prev_group.startswith("scan:"))
         sorties.append(cur)
         for s in sorties:
             if s.cost.energy_wh > usable + 1e-6:
