@@ -94,8 +94,8 @@ class ConfirmationConfig(_Model):
 class DriftConfig(_Model):
     """Odometry covariance when the VIO gives none: random walk in travelled distance and time."""
 
-    sigma_translation_per_sqrt_m: float = 0.05
-    sigma_rotation_per_sqrt_m: float = 0.003
+    sigma_translation_per_sqrt_m: float = 0.06
+    sigma_rotation_per_sqrt_m: float = 0.006
     sigma_translation_per_sqrt_s: float = 0.005
     sigma_rotation_per_sqrt_s: float = 0.0005
     sigma_translation_floor_m: float = 0.002

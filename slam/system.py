@@ -199,7 +199,7 @@ class LoopClosingSlam:
         return out
 
     def _can_be_same_place(self, j: int, i: int) -> bool:
-        """Covariance gate: could the cameras of key frames j and i see the same surface, given the VIO drift?"""
+        """Covariance gate: can the cameras of key frames j and i see the same surface, given the drift?"""
         cfg = self.cfg.recognition
         chain = self.graph.chain
         Pj, Pi = chain.poses[j], chain.poses[i]

@@ -46,6 +46,7 @@ class PnpVerifier:
         self._K = rig.left.K
         self._dist = rig.left.dist
         self._T_body_cam = gtsam.Pose3(rig.T_body_cam0)
+        self._focal_px = float(np.mean(self._K[[0, 1], [0, 1]]))
 
     def verify(
         self, old_id: int, old: FrameFeatures, query_id: int, query: FrameFeatures
@@ -101,15 +102,29 @@ class PnpVerifier:
         return px.reshape(-1)
 
     def _pose_covariance(self, Y: gtsam.Pose3, X: np.ndarray, x_px: np.ndarray) -> tuple[np.ndarray, float]:
-        """sigma^2 (J^T J)^-1 with J the reprojection Jacobian in gtsam's right perturbation of Y."""
+        """(sum J_i^T R_i^-1 J_i)^-1 with J_i the reprojection Jacobian of point i in gtsam's right
+        perturbation of Y, and R_i its residual covariance: pixel noise plus the stereo depth
+        uncertainty of the 3D point (sigma_z = z^2 sigma_disparity / (f b), along its ray)."""
+        n = len(X)
         r0 = self._project(Y, X)
-        J = np.empty((len(r0), 6))
+        J = np.empty((2 * n, 6))
         for k in range(6):
             xi = np.zeros(6)
             xi[k] = _JACOBIAN_STEP
             J[:, k] = (self._project(Y.retract(xi), X) - r0) / _JACOBIAN_STEP
+        JX = np.empty((n, 2, 3))  # each projection depends on its own point only
+        for k in range(3):
+            dX = np.zeros(3)
+            dX[k] = _JACOBIAN_STEP * 1e3
+            JX[:, :, k] = ((self._project(Y, X + dX) - r0) / (_JACOBIAN_STEP * 1e3)).reshape(n, 2)
         resid = r0 - x_px.reshape(-1)
         dof = max(len(resid) - 6, 1)
         sigma = max(float(np.sqrt(resid @ resid / dof)), self.cfg.pixel_sigma_floor_px)
-        info = J.T @ J
-        return sigma**2 * np.linalg.inv(info), sigma
+        ray = X / X[:, 2:3]
+        sigma_z = X[:, 2] ** 2 * np.sqrt(2.0) * sigma / (self._focal_px * self.rig.baseline_m)
+        cov_X = (sigma_z**2)[:, None, None] * np.einsum("ni,nj->nij", ray, ray)
+        R = sigma**2 * np.eye(2)[None] + JX @ cov_X @ JX.transpose(0, 2, 1)
+        R_inv = np.linalg.inv(R)
+        Jp = J.reshape(n, 2, 6)
+        info = np.einsum("nai,nab,nbj->ij", Jp, R_inv, Jp)
+        return np.linalg.inv(info), sigma

@@ -71,7 +71,8 @@ def slam_command(
     c = result.counts
     dt, dr = max_correction(result)
     con.print(
-        f"[bold]{len(result.keyframe_t_ns)}[/] key frames; loops: {c.proposed} proposed, {c.verified} verified, "
+        f"[bold]{len(result.keyframe_t_ns)}[/] key frames; loops: {c.proposed} proposed, "
+        f"{c.verified} verified, "
         f"{c.confirmed} confirmed, [bold]{len(result.accepted)}[/] accepted; largest correction "
         f"{dt:.3f} m / {dr * 57.2958:.2f} deg; covariances from {'the VIO' if states else 'the drift model'}"
     )

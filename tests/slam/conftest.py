@@ -30,8 +30,11 @@ def keyframe_truth(flight: SyntheticFlight):
     from flightlog import Trajectory
 
     idx = flight.keyframe_index
-    return Trajectory(flight.groundtruth.t_ns[idx], flight.groundtruth.p_world_body[idx],
-                      flight.groundtruth.q_world_body[idx])
+    return Trajectory(
+        flight.groundtruth.t_ns[idx],
+        flight.groundtruth.p_world_body[idx],
+        flight.groundtruth.q_world_body[idx],
+    )
 
 
 @pytest.fixture(scope="session", params=[0, 1], ids=["seed0", "seed1"])

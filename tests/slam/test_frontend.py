@@ -24,7 +24,7 @@ def euroc(euroc_micro):
 
 @pytest.fixture(scope="module")
 def stereo_features(euroc):
-    log, rig, pairs = euroc
+    _log, rig, pairs = euroc
     ex = StereoFeatureExtractor(rig)
     return {i: ex.extract(read_gray(pairs[i].left), read_gray(pairs[i].right)) for i in (0, 60)}
 
@@ -74,7 +74,7 @@ def test_vocabulary_round_trip_and_bad_files(small_vocab, tmp_path):
     assert np.array_equal(back.words, small_vocab.words) and np.allclose(back.idf, small_vocab.idf)
     bad = tmp_path / "bad.npz"
     bad.write_bytes(b"not a zip file")
-    with pytest.raises(ValueError, match="bad.npz"):
+    with pytest.raises(ValueError, match=r"bad\.npz"):
         Vocabulary.load(bad)
     np.savez(tmp_path / "other.npz", something=np.zeros(3))
     with pytest.raises(ValueError, match="missing field"):
