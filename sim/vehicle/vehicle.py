@@ -22,6 +22,9 @@ from sim.vehicle.gps import GpsConfig, GpsReceiver
 from sim.vehicle.wind import WindConfig, WindModel
 
 
+SLOW_EVERY = 4  # physics steps per update of the slow models (50 Hz at 200 Hz physics)
+
+
 class VehicleConfig(BaseModel):
     airframe: AirframeConfig = Field(default_factory=AirframeConfig)
     control: ControlConfig = Field(default_factory=ControlConfig)
@@ -80,6 +83,8 @@ class Vehicle:
         self._rotation: Rotation | None = None  # built on demand, once per step
         self.R_world_body = quat_to_matrix(self.s[6:10])
         self.t_s = 0.0
+        self._steps = 0
+        self._slow_dt = 0.0
         self.p_est, self.v_est = self.estimator.estimate(self.s[0:3], self.s[3:6])
         self._prev_target: PositionTarget | None = None
 
@@ -135,12 +140,16 @@ class Vehicle:
         self._rotation = None
         self.R_world_body = quat_to_matrix(self.s[6:10])
         self.t_s += dt_s
-        k_eta = self.dynamics._k_eta
-        self.battery.update([k_eta * w * w for w in self.s[16:20].tolist()], dt_s)
-        fix = self.gps.update(self.t_s, self.s[0:3], self.s[3:6])
-        if fix is not None and fix.has_3d_fix:
-            self.estimator.on_gps(self.t_s, self.gps.latest_error)
-        self.estimator.update(self.t_s, dt_s)
+        self._slow_dt += dt_s
+        self._steps += 1
+        if self._steps % SLOW_EVERY == 0:  # battery, GPS and estimator error change slowly
+            k_eta = self.dynamics._k_eta
+            self.battery.update([k_eta * w * w for w in self.s[16:20].tolist()], self._slow_dt)
+            fix = self.gps.update(self.t_s, self.s[0:3], self.s[3:6])
+            if fix is not None and fix.has_3d_fix:
+                self.estimator.on_gps(self.t_s, self.gps.latest_error)
+            self.estimator.update(self.t_s, self._slow_dt)
+            self._slow_dt = 0.0
         self.p_est, self.v_est = self.estimator.estimate(self.s[0:3], self.s[3:6])
         self.gimbal.step(dt_s)
 
