@@ -75,7 +75,9 @@ class TextureConfig(_Model):
     formwork_joint_contrast: float = Field(0.12, ge=0.0)
     tie_hole_spacing_m: tuple[float, float] = (0.61, 0.61)
     tie_hole_diameter_m: float = Field(0.025, gt=0.0)
-    crack_interior_albedo_ratio: float = Field(0.18, ge=0.0, le=1.0)  # radiance inside a crack / around it
+    crack_interior_albedo_ratio: float = Field(0.12, ge=0.0, le=1.0)  # radiance inside a crack / around it
+    crack_margin_width_factor: float = Field(2.5, ge=1.0)  # darker margin along a crack, x its width
+    crack_margin_darkening: float = Field(0.3, ge=0.0, le=1.0)
 
 
 class LightingConfig(_Model):

@@ -150,7 +150,9 @@ def make_crack(
         n = max(3, round(length / step_m))
         turn = np.cumsum(rng.normal(0.0, 0.06, n))
         turn -= np.linspace(0, 1, n) * turn[-1] * 0.7  # drift back towards the main heading
-        ang = heading + turn + 0.25 * np.sin(np.linspace(0, rng.uniform(1, 4) * np.pi, n) + rng.uniform(0, 6))
+        jag = rng.normal(0.0, 0.45, n)  # zig-zag around aggregate at the step scale
+        sway = 0.2 * np.sin(np.linspace(0, rng.uniform(1, 4) * np.pi, n) + rng.uniform(0, 6))
+        ang = heading + turn + sway + jag
         steps = step_m * rng.uniform(0.7, 1.3, n)[:, None] * np.stack([np.cos(ang), np.sin(ang)], axis=1)
         pts = p0 + np.concatenate([np.zeros((1, 2)), np.cumsum(steps, axis=0)])
         s = np.linspace(0.0, 1.0, len(pts))

@@ -163,13 +163,17 @@ def _polyline_distance(pts: np.ndarray, line: np.ndarray) -> tuple[np.ndarray, n
     return best_d, best_seg, best_t
 
 
-def crack_coverage(cracks: list[Crack], us: np.ndarray, vs: np.ndarray, texel_m: float) -> np.ndarray:
-    """Covered fraction (0..1) of each texel by any crack on the grid vs x us."""
+def crack_coverage(
+    cracks: list[Crack], us: np.ndarray, vs: np.ndarray, texel_m: float, halo_factor: float = 1.0
+) -> tuple[np.ndarray, np.ndarray]:
+    """Covered fraction (0..1) of each texel on the grid vs x us by any crack, and by the cracks'
+    darker margins (`halo_factor` times as wide: dirt and fine chipping along the edges)."""
     import cv2
 
     cov = np.zeros((len(vs), len(us)), dtype=np.float32)
+    halo = np.zeros_like(cov)
     if not cracks:
-        return cov
+        return cov, halo
     u_lo, v_lo = us[0] - texel_m / 2, vs[0] - texel_m / 2
     for crack in cracks:
         u0, v0, u1, v1 = crack.bbox(pad_m=2 * texel_m)
@@ -178,7 +182,7 @@ def crack_coverage(cracks: list[Crack], us: np.ndarray, vs: np.ndarray, texel_m:
         for br in crack.branches:
             # Candidate texels: a thick rasterised polyline around the centre line.
             px = ((br.uv_m - [u_lo, v_lo]) / texel_m * 16).round().astype(np.int32)
-            thick = int(np.ceil(float(br.width_m.max()) / texel_m)) + 3
+            thick = int(np.ceil(float(br.width_m.max()) * max(halo_factor, 1.0) / texel_m)) + 3
             x0, y0 = px.min(0) // 16 - thick - 1
             x1, y1 = px.max(0) // 16 + thick + 2
             xa, ya = max(x0, 0), max(y0, 0)
@@ -197,9 +201,9 @@ def crack_coverage(cracks: list[Crack], us: np.ndarray, vs: np.ndarray, texel_m:
             pts = np.stack([us[ix], vs[iy]], 1)
             d, seg, t = _polyline_distance(pts, br.uv_m)
             w = br.width_m[seg] * (1 - t) + br.width_m[seg + 1] * t
-            c = band_coverage(d, w, texel_m)
-            np.maximum.at(cov, (iy, ix), c)
-    return np.minimum(cov, 1.0)
+            np.maximum.at(cov, (iy, ix), band_coverage(d, w, texel_m))
+            np.maximum.at(halo, (iy, ix), band_coverage(d, w * halo_factor, texel_m))
+    return np.minimum(cov, 1.0), np.minimum(halo, 1.0)
 
 
 def spall_appearance(

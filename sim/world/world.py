@@ -704,8 +704,10 @@ class BridgeWorld:
         apply_distractors(alb, look, us, vs, tex)
         sun_vis, diffuse = lm.upsample(us, vs)
         rad = alb * (light.sun_irradiance * lm.cos_sun * sun_vis + diffuse)
-        cov = crack_coverage(look.cracks, us, vs, t)
-        rad *= 1.0 - cov * (1.0 - tex.crack_interior_albedo_ratio)
+        cov, margin = crack_coverage(look.cracks, us, vs, t, tex.crack_margin_width_factor)
+        rad *= (1.0 - cov * (1.0 - tex.crack_interior_albedo_ratio)) * (
+            1.0 - tex.crack_margin_darkening * np.maximum(margin - cov, 0.0)
+        )
         labels[cov > 0] = 1
         for s in look.spalls:
             u0, v0, u1, v1 = s.bbox(pad_m=t)

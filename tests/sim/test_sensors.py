@@ -267,3 +267,33 @@ def test_imu_noise_matches_the_configured_densities():
         np.testing.assert_allclose(est, want, rtol=0.1)
     # Gravity: at rest the accelerometer reads +g up in the level head frame.
     np.testing.assert_allclose(s[0].accel_true_m_s2, [0, 0, cfg.gravity_m_s2], atol=1e-9)
+
+
+def test_a_crack_thinner_than_a_pixel_still_darkens_its_pixels(world, renderer):
+    truth = world.defects_truth()
+    fine = [c for c in truth.of_kind("crack") if c.max_width_m < 0.001 and abs(c.normal_world[2]) < 0.5]
+    assert fine
+    crack = max(fine, key=lambda c: c.max_width_m)
+    T = head_looking_at(np.asarray(crack.centroid_world), np.asarray(crack.normal_world), 1.5)
+    view = renderer.render(T)["cam0"]
+    gsd_m = 1.5 / 458.0
+    on, off, expect = [], [], []
+    for poly, widths in zip(crack.polylines_world, crack.widths_m, strict=True):
+        px = _project(renderer, T, poly).astype(np.float32)
+        tangent = np.gradient(px, axis=0)
+        normal = np.stack([-tangent[:, 1], tangent[:, 0]], 1)
+        normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-9)
+        inside = (px[:, 0] > 8) & (px[:, 0] < 744) & (px[:, 1] > 8) & (px[:, 1] < 472)
+
+        def sample(p):
+            return cv2.remap(view.radiance, p[:, :1], p[:, 1:], cv2.INTER_LINEAR).ravel()
+
+        on.append(sample(px)[inside])
+        off.append(0.5 * (sample(px + 4 * normal) + sample(px - 4 * normal))[inside])
+        expect.append(np.asarray(widths)[inside] / gsd_m)
+    on, off, expect = np.concatenate(on), np.concatenate(off), np.concatenate(expect)
+    assert len(on) > 50 and expect.mean() < 0.35  # well under a pixel wide
+    darkening = 1.0 - on.mean() / off.mean()
+    # Area coverage: about (width / pixel) x (1 - crack albedo ratio), spread by the filtering.
+    assert darkening > 0.3 * expect.mean() * (1 - world.config.texture.crack_interior_albedo_ratio)
+    assert darkening < 1.5 * expect.mean()
