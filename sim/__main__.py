@@ -3,7 +3,7 @@
     python -m sim --port 14555 [--speedup K | --lockstep] [--seed S] [--world FILE] [--log DIR]
                   [--out HOST:PORT] [--loss PCT] [--latency-ms MS] [--gps-loss]
                   [--battery-drain K] [--wind SPEED] [--wind-from DEG] [--turbulence SIGMA]
-                  [--signing-passphrase TEXT] [--config FILE]
+                  [--signing-passphrase TEXT] [--config FILE] [--log-no-images]
 
 Clients: pymavlink `mavutil.mavlink_connection("udpout:127.0.0.1:PORT")`, MAVSDK
 `add_any_connection("udpout://127.0.0.1:PORT")` (the SITL listens; it answers whoever talks
@@ -59,6 +59,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="record a flight log (sim.recording.FlightRecorder) "
         "of the world (the seed's default world without --world)",
     )
+    p.add_argument("--log-no-images", action="store_true", help="record IMU, ground truth and telemetry only")
     f = p.add_argument_group("fault injection")
     f.add_argument("--loss", type=float, metavar="PCT", help="packet loss %% each way")
     f.add_argument("--latency-ms", type=float, help="link latency each way")
@@ -66,7 +67,9 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--battery-drain", type=float, metavar="K", help="battery drains K times faster")
     f.add_argument("--wind", type=float, metavar="M_S", help="mean wind speed")
     f.add_argument("--wind-from", type=float, metavar="DEG", help="direction the wind blows from")
-    f.add_argument("--turbulence", type=float, metavar="M_S", help="Dryden turbulence sigma")
+    f.add_argument(
+        "--turbulence", type=float, metavar="M_S", help="gust standard deviation (Dryden length scales)"
+    )
     p.add_argument("--signing-passphrase", help="MAVLink 2 signing: key = sha256(passphrase)")
     return p
 
@@ -152,12 +155,15 @@ def main(argv: list[str] | None = None) -> int:
     recorder = None
     if args.log is not None:
         try:
-            from sim.recording import FlightRecorder
+            from sim.recording import FlightRecorder, RecorderConfig
         except ImportError as exc:
             print(f"error: --log: recording not available ({exc})", file=sys.stderr)
             sim.close()
             return 2
-        recorder = FlightRecorder(world, args.log, meta={"sim_seed": cfg.seed, "clock": cfg.clock.mode.value})
+        rec_cfg = RecorderConfig(seed=cfg.seed, record_images=not args.log_no_images)
+        recorder = FlightRecorder(
+            world, args.log, rec_cfg, meta={"sim_seed": cfg.seed, "clock": cfg.clock.mode.value}
+        )
         sim.add_listener(recorder)
     host, port = sim.address
     print(

@@ -168,6 +168,7 @@ class MissionExecutor:
             last = len(self.items) - 1
             if last >= 1 and self._last_reached != last:  # trailing DO_ items: report the end too
                 self.ap.on_item_reached(last)
+            self.ap.on_mission_current(self.nav_index)  # MISSION_CURRENT now says COMPLETE
             self.ap.announce("Mission complete", "info")
         self.behaviour = Hold(self.ap.stop_point()) if not self.ap.landed else None
 

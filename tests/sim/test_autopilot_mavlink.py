@@ -8,6 +8,7 @@ import math
 import socket
 import time
 
+import numpy as np
 import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mav
@@ -267,3 +268,113 @@ def test_signing_ignores_unsigned_commands(udp_port: int) -> None:
             assert signed.set_mode("GUIDED") == mav.MAV_RESULT_ACCEPTED
             assert signed.arm() == mav.MAV_RESULT_ACCEPTED
             signed.wait_until(lambda: signed.armed, 5, "armed")
+
+
+def test_guided_targets_global_and_velocity(udp_port: int) -> None:
+    with Sitl(_config(udp_port)) as sitl, GroundStation(sitl.host, sitl.port) as gcs:
+        gcs.wait_ready()
+        gcs.set_mode("GUIDED")
+        gcs.arm()
+        gcs.takeoff(6.0)
+        gcs.wait_until(lambda: gcs.relative_alt_m > 5.0, 30, "take-off")
+        sim = sitl.simulation
+        lat, lon, _ = sitl.config.origin.to_geodetic(np.array([12.0, -8.0, 0.0]))
+        gcs.send(
+            gcs.conn.mav.set_position_target_global_int_encode(
+                0,
+                1,
+                1,
+                mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                0b110111111000,
+                round(lat * 1e7),
+                round(lon * 1e7),
+                9.0,
+                0,
+                0,
+                0,
+                0,
+                0,
+                0,
+                0,
+                0,
+            )
+        )
+        target = np.array([12.0, -8.0, 9.0]) + sim.autopilot.home_world * [0, 0, 1]
+        gcs.wait_until(
+            lambda: np.linalg.norm(sim.autopilot.p_est - target) < 0.5, 40, "global target reached"
+        )
+        # velocity in NED: 2 m/s north for a few seconds, then it stops by itself (3 s timeout)
+        gcs.send(
+            gcs.conn.mav.set_position_target_local_ned_encode(
+                0, 1, 1, mav.MAV_FRAME_LOCAL_NED, 0b110111000111, 0, 0, 0, 2.0, 0, 0, 0, 0, 0, 0, 0
+            )
+        )
+        gcs.wait_until(lambda: sim.vehicle.v_world[1] > 1.8, 20, "flying north")
+        gcs.wait_until(lambda: np.linalg.norm(sim.vehicle.v_world) < 0.2, 30, "stopped after the timeout")
+        # yaw target in the local message: compass 90 = east
+        gcs.send(
+            gcs.conn.mav.set_position_target_local_ned_encode(
+                0,
+                1,
+                1,
+                mav.MAV_FRAME_LOCAL_OFFSET_NED,
+                0b100111111000,
+                0,
+                0,
+                0,
+                0,
+                0,
+                0,
+                0,
+                0,
+                0,
+                math.pi / 2,
+                0,
+            )
+        )
+        gcs.wait_until(lambda: abs(sim.vehicle.yaw_rad) < 0.05, 20, "facing east")
+
+
+def test_link_latency_is_injected(udp_port: int) -> None:
+    with Sitl(_config(udp_port)) as sitl, GroundStation(sitl.host, sitl.port) as gcs:
+        gcs.wait_ready()
+        t0 = time.monotonic()
+        assert (
+            gcs.command(mav.MAV_CMD_REQUEST_MESSAGE, mav.MAVLINK_MSG_ID_HOME_POSITION)
+            == mav.MAV_RESULT_ACCEPTED
+        )
+        fast = time.monotonic() - t0
+        sitl.simulation.call_soon(
+            lambda: sitl.simulation.inject(sitl.config.faults.model_copy(update={"latency_ms": 300.0}))
+        )
+        time.sleep(0.5)
+        t0 = time.monotonic()
+        assert (
+            gcs.command(mav.MAV_CMD_REQUEST_MESSAGE, mav.MAVLINK_MSG_ID_HOME_POSITION, timeout=5.0)
+            == mav.MAV_RESULT_ACCEPTED
+        )
+        slow = time.monotonic() - t0
+        assert slow > 0.6 > fast  # 300 ms each way
+
+
+def test_slow_listeners_degrade_the_speed_not_the_link(udp_port: int) -> None:
+    """In wall-clock mode a slow listener (a 20 Hz renderer taking 60 ms a frame) makes the
+    simulation fall behind real time; the link stays alive and the achieved factor is known."""
+    cfg = SimConfig(clock=ClockConfig(mode=ClockMode.WALL, speedup=1.0), mavlink=MavlinkConfig(port=udp_port))
+    calls = []
+
+    def renderer(snap) -> None:
+        if len(calls) % 10 == 0:
+            time.sleep(0.06)
+        calls.append(snap.t_ns)
+
+    with Sitl(cfg, listeners=(renderer,)) as sitl, GroundStation(sitl.host, sitl.port) as gcs:
+        gcs.wait_msg("HEARTBEAT", timeout=10)
+        time.sleep(6.0)
+        beats = gcs.drain("HEARTBEAT")
+        assert len(beats) >= 5  # >= 1 Hz of wall time although simulated time runs slower
+        gcs.wait_ready(30)
+        assert gcs.set_mode("GUIDED") == mav.MAV_RESULT_ACCEPTED  # and commands are answered
+        rtf = sitl.simulation.clock.real_time_factor
+        assert 0.5 < rtf < 1.0
+        assert np.all(np.diff(calls) == 5_000_000)  # no step skipped

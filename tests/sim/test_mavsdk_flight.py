@@ -31,8 +31,10 @@ pytestmark = pytest.mark.timeout(240)
 
 
 def _config(port: int, outs: list[str] | None = None) -> SimConfig:
-    return SimConfig(clock=ClockConfig(mode=ClockMode.LOCKSTEP, speedup=4.0),
-                     mavlink=MavlinkConfig(port=port, outs=outs or []))
+    return SimConfig(
+        clock=ClockConfig(mode=ClockMode.LOCKSTEP, speedup=4.0),
+        mavlink=MavlinkConfig(port=port, outs=outs or []),
+    )
 
 
 def _wait(pred, timeout: float, what: str) -> None:
@@ -90,19 +92,49 @@ def _fly(url: str, sitl: Sitl) -> None:
         assert tel.in_air()
 
         lat0, lon0 = home.latitude_deg, home.longitude_deg
-        items = [MissionItem(0, mav.MAV_FRAME_GLOBAL, mav.MAV_CMD_NAV_WAYPOINT, 1, 1, 0, 0, 0, 0,
-                             round(lat0 * 1e7), round(lon0 * 1e7), float(origin.alt_m), 0)]
+        items = [
+            MissionItem(
+                0,
+                mav.MAV_FRAME_GLOBAL,
+                mav.MAV_CMD_NAV_WAYPOINT,
+                1,
+                1,
+                0,
+                0,
+                0,
+                0,
+                round(lat0 * 1e7),
+                round(lon0 * 1e7),
+                float(origin.alt_m),
+                0,
+            )
+        ]
         for e, n in [(15.0, 0.0), (15.0, 15.0), (0.0, 15.0)]:
             lat, lon, _ = origin.to_geodetic(np.array([e, n, 0.0]))
-            items.append(MissionItem(len(items), mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mav.MAV_CMD_NAV_WAYPOINT,
-                                     0, 1, 0, 0, 0, 0, round(lat * 1e7), round(lon * 1e7), 12.0, 0))
+            items.append(
+                MissionItem(
+                    len(items),
+                    mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                    mav.MAV_CMD_NAV_WAYPOINT,
+                    0,
+                    1,
+                    0,
+                    0,
+                    0,
+                    0,
+                    round(lat * 1e7),
+                    round(lon * 1e7),
+                    12.0,
+                    0,
+                )
+            )
         mission.upload_mission(items)
         down = mission.download_mission()
         assert [it.command for it in down] == [it.command for it in items]
         mission.start_mission()
         _wait(lambda: tel.flight_mode().name == "MISSION", 10, "mission mode")
         _wait(lambda: mission.mission_progress().current == len(items), 120, "mission progress to the end")
-        assert mission.is_mission_finished()
+        _wait(mission.is_mission_finished, 10, "mission finished (MISSION_CURRENT: complete)")
         seen = [(p.current, p.total) for p in progress.snapshot()]
         assert [c for c, _ in seen] == sorted(c for c, _ in seen) and seen[-1] == (len(items), len(items))
 
@@ -130,7 +162,7 @@ def test_mavsdk_udpout_flies_a_mission(udp_port: int) -> None:
 
 def test_mavsdk_udpin_with_sitl_pushing(udp_port_factory) -> None:
     listen = udp_port_factory()
-    with Sitl(_config(udp_port_factory(), outs=[f"127.0.0.1:{listen}"])) as sitl:
+    with Sitl(_config(udp_port_factory(), outs=[f"127.0.0.1:{listen}"])):
         sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
         try:
             assert int(sdk.add_any_connection(f"udpin://127.0.0.1:{listen}")) == 0
