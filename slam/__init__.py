@@ -13,7 +13,7 @@ from slam.config import SlamConfig
 from slam.correction import LiveCorrector, correct_trajectory, keyframe_corrections
 from slam.features import StereoRig
 from slam.metrics import ate_rmse_m, precision_recall
-from slam.runner import load_vio_states, run_log, stereo_rig, training_images, write_outputs
+from slam.runner import live_iter, load_vio_states, run_log, stereo_rig, training_images, write_outputs
 from slam.system import LoopClosingSlam, SlamResult, max_correction
 from slam.verification import LoopMeasurement, PnpVerifier
 from slam.vocabulary import Vocabulary, train_vocabulary
@@ -31,6 +31,7 @@ __all__ = [
     "ate_rmse_m",
     "correct_trajectory",
     "keyframe_corrections",
+    "live_iter",
     "load_vio_states",
     "max_correction",
     "precision_recall",

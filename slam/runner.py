@@ -10,6 +10,7 @@ import json
 from collections.abc import Callable
 from pathlib import Path
 
+import gtsam
 import numpy as np
 
 from flightlog import FlightLog, LogError, Trajectory, read_gray, write_tum
@@ -154,3 +155,38 @@ def count_training_images(
             if cam in log.camera_names:
                 total += len(range(0, len(log.images(cam)), max(int(frame_step), 1)))
     return total
+
+
+def live_iter(
+    log: FlightLog | Path | str,
+    estimates,
+    *,
+    vocabulary: Vocabulary | None = None,
+    cfg: SlamConfig | None = None,
+    slam: LoopClosingSlam | None = None,
+):
+    """Live mode: correct a stream of VIO estimates as they arrive.
+
+    estimates: iterable of objects with `t_ns`, `T_world_imu` (4x4), `T_prev_cur` and `cov_rel`
+    (vio.VioEstimate, e.g. from `vio.run_iter(log)`). Yields (t_ns, T_world_body corrected 4x4).
+    Pass `slam` to keep the system for its result afterwards.
+    """
+    log = log if isinstance(log, FlightLog) else FlightLog.open(log)
+    slam = slam or LoopClosingSlam(stereo_rig(log), vocabulary or Vocabulary.default(), cfg)
+    pairs = {p.t_ns: p for p in log.stereo_pairs()}
+    for est in estimates:
+        pair = pairs.get(int(est.t_ns))
+        T = np.asarray(est.T_world_imu, dtype=np.float64)
+        if pair is None:
+            yield int(est.t_ns), slam.live.correct(gtsam.Pose3(T)).matrix()
+            continue
+        try:
+            left, right = read_gray(pair.left), read_gray(pair.right)
+        except LogError as exc:
+            log.issues.add(
+                "unreadable_image", exc.path, "image unreadable; frame skipped by slam", int(est.t_ns)
+            )
+            yield int(est.t_ns), slam.live.correct(gtsam.Pose3(T)).matrix()
+            continue
+        corrected = slam.process(int(est.t_ns), left, right, T, est.T_prev_cur, est.cov_rel)
+        yield int(est.t_ns), corrected.matrix()
