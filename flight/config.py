@@ -65,6 +65,9 @@ class PlannerConfig(_Model):
     # safety
     min_clearance_m: float = Field(1.0, gt=0)  # from the structure, every waypoint and segment
     transit_clearance_m: float = Field(2.0, gt=0)  # preferred clearance on transits
+    tracking_margin_m: float = Field(0.3, ge=0.0)  # kept on top of min_clearance from what is not being
+    # imaged and on transits, for the vehicle's tracking error (stops overshoot by a few decimetres)
+    acceptance_radius_m: float = Field(0.3, gt=0.0)  # NAV_WAYPOINT param2 (and ArduPilot's WPNAV_RADIUS)
     min_altitude_m: float = Field(0.5, ge=0.0)  # above the ground or water
     max_altitude_m: float = Field(30.0, gt=0)  # above home; also the fence ceiling
     fence_margin_m: float = Field(5.0, ge=0.0)  # fence polygon around the flown path

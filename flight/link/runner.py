@@ -23,6 +23,7 @@ from rich.live import Live
 from rich.table import Table
 
 from flight.config import FlightConfig
+from flight.geo import geodetic_to_enu
 from flight.link.connection import VehicleLink
 from flight.link.display import FlightView, render
 from flight.link.errors import LinkError, PreflightError
@@ -196,14 +197,20 @@ class MissionRunner:
         out = []
         if link.state.is_ardupilot:
             if self.cfg.link.ardupilot_set_params:
-                old = link.get_param("WP_YAW_BEHAVIOR")
-                if old is None:
-                    out.append(Check("WP_YAW_BEHAVIOR", False, "the vehicle does not answer for it"))
-                else:
-                    if old != 0.0:
-                        self._restore.setdefault("WP_YAW_BEHAVIOR", old)
-                        link.set_param("WP_YAW_BEHAVIOR", 0.0)  # keep CONDITION_YAW headings over waypoints
-                    out.append(Check("WP_YAW_BEHAVIOR", True, f"0 (was {old:g}; restored after the flight)"))
+                # keep CONDITION_YAW headings over waypoints; reach waypoints within the plan's radius
+                wanted = {
+                    "WP_YAW_BEHAVIOR": 0.0,
+                    "WPNAV_RADIUS": 100.0 * self.cfg.planner.acceptance_radius_m,
+                }
+                for name, value in wanted.items():
+                    old = link.get_param(name)
+                    if old is None:
+                        out.append(Check(name, False, "the vehicle does not answer for it"))
+                        continue
+                    if abs(old - value) > 1e-6:
+                        self._restore.setdefault(name, old)
+                        link.set_param(name, value)
+                    out.append(Check(name, True, f"{value:g} (was {old:g}; restored after the flight)"))
             top = max((it.z for it in bundle.items if it.has_position), default=0.0)
             fence_alt = link.get_param("FENCE_ALT_MAX")
             if fence_alt is not None:
@@ -295,6 +302,7 @@ class MissionRunner:
         link = self.link
         cfg = self.cfg
         anchor = self.structure.anchor if self.structure is not None else None
+        home_z = float(geodetic_to_enu(np.array([bundle.home]), anchor)[0][2]) if anchor is not None else None
         last_index = len(items) - 1
         view = FlightView(k, n, len(items))
         t0 = time.monotonic()
@@ -320,7 +328,7 @@ class MissionRunner:
                     view.link_age_s = link.heartbeat_age_s()
                     if 0 <= s.mission_current < len(items):
                         view.item_name = items[s.mission_current].name
-                    p = enu_position(s, anchor) if anchor is not None else np.full(3, np.nan)
+                    p = enu_position(s, anchor, home_z) if anchor is not None else np.full(3, np.nan)
                     if np.all(np.isfinite(p)):
                         if self.geometry is not None:
                             view.clearance_m = float(self.geometry.clearance(p[None])[0])
@@ -333,7 +341,7 @@ class MissionRunner:
                     view.speed_m_s = math.hypot(vn, ve) if math.isfinite(vn) else math.nan
                     view.altitude_m = s.relative_alt_m
                     if now - last_rec >= period and self.telemetry is not None and anchor is not None:
-                        self.telemetry.write(record_from_state(s, anchor))
+                        self.telemetry.write(record_from_state(s, anchor, home_z_m=home_z))
                         last_rec = now
                     if self.live and now - last_draw >= 1.0 / DISPLAY_HZ:
                         live.update(render(s, view))  # type: ignore[union-attr]

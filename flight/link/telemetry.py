@@ -55,15 +55,22 @@ def _fmt(v: object) -> str:
     return str(v)
 
 
-def enu_position(state: VehicleState, anchor: Anchor) -> np.ndarray:
-    """The vehicle's world ENU position (NaN until a position arrived)."""
+def enu_position(state: VehicleState, anchor: Anchor, home_z_m: float | None = None) -> np.ndarray:
+    """The vehicle's world ENU position (NaN until a position arrived). With `home_z_m` (the
+    world z of home), z is home_z_m + the altitude above home the vehicle reports: the frame the
+    mission is flown in, free of the GPS altitude bias that AMSL carries."""
     if not all(math.isfinite(v) for v in (state.lat_deg, state.lon_deg, state.alt_amsl_m)):
         return np.full(3, np.nan)
-    return geodetic_to_enu(np.array([[state.lat_deg, state.lon_deg, state.alt_amsl_m]]), anchor)[0]
+    p = geodetic_to_enu(np.array([[state.lat_deg, state.lon_deg, state.alt_amsl_m]]), anchor)[0]
+    if home_z_m is not None and math.isfinite(state.relative_alt_m):
+        p[2] = home_z_m + state.relative_alt_m
+    return p
 
 
-def record_from_state(state: VehicleState, anchor: Anchor, t_ns: int | None = None) -> TelemetryRecord:
-    p = enu_position(state, anchor)
+def record_from_state(
+    state: VehicleState, anchor: Anchor, t_ns: int | None = None, home_z_m: float | None = None
+) -> TelemetryRecord:
+    p = enu_position(state, anchor, home_z_m)
     vn, ve, vd = state.v_ned_m_s
     return TelemetryRecord(
         timestamp=int(time.time_ns() if t_ns is None else t_ns),

@@ -56,7 +56,7 @@ class ItemBuilder:
                 mavlink.MAV_CMD_NAV_WAYPOINT,
                 FRAME_GLOBAL_RELATIVE_ALT,
                 float(hold_s),
-                0.0,
+                float(self.cfg.acceptance_radius_m),
                 0.0,
                 yaw,
                 lat,
@@ -222,6 +222,8 @@ def sortie_items(
             b.speed(leg.speed_m_s)
             for p in leg.points[1:-1]:
                 b.waypoint(p)
+            if leg.approach_speed_m_s is not None and len(leg.points) > 2:
+                b.speed(leg.approach_speed_m_s)  # from the last transit waypoint on
             if leg is sortie.legs[-2]:  # the way home: its end is the point above home
                 b.waypoint(leg.points[-1])
         elif leg.kind == "pass":

@@ -43,9 +43,19 @@ class PlanContext:
             gsd_max_m=self.gsd_m,
             max_incidence_rad=float(np.radians(pc.max_incidence_deg)),
             min_clearance_m=pc.min_clearance_m,
+            tracking_margin_m=pc.tracking_margin_m,
             min_altitude_m=pc.min_altitude_m,
             max_altitude_z_m=float(self.home[2] + pc.max_altitude_m),
         )
+
+    @property
+    def cell_element(self) -> np.ndarray:
+        """(M,) element index of every cell."""
+        by_surface = np.array([self.element_index(s.element) for s in self.surfaces], dtype=np.int64)
+        return by_surface[self.cells.surface]
+
+    def element_index(self, name: str) -> int:
+        return next(i for i, el in enumerate(self.structure.elements) if el.name == name)
 
     @property
     def criteria(self) -> ViewCriteria:
@@ -53,15 +63,22 @@ class PlanContext:
             gsd_max_m=self.gsd_m, max_incidence_rad=float(np.radians(self.config.planner.max_incidence_deg))
         )
 
-    def feasible(self, p: np.ndarray, clearance_m: float | None = None) -> np.ndarray:
+    def feasible(self, p: np.ndarray, own: frozenset[int] = frozenset()) -> np.ndarray:
         """(N,) True where a path point keeps the clearance, the altitude above ground/water and the
-        ceiling. The clearance must hold with one sample step to spare, so a path sampled at half
-        a step passes `StructureGeometry.segment_min_clearance` (which subtracts half a step)."""
+        ceiling. From the elements being imaged (`own`) the minimum clearance is enough; from all
+        others the tracking margin is kept on top. The clearance must hold with one sample step to
+        spare, so a path sampled at half a step passes `StructureGeometry.segment_min_clearance`."""
         pc = self.config.planner
-        c = pc.min_clearance_m if clearance_m is None else clearance_m
+        c = pc.min_clearance_m
+        step = self.geometry.sample_step_m
         p = np.asarray(p, dtype=np.float64).reshape(-1, 3)
-        ok = self.geometry.clearance(p) >= c + self.geometry.sample_step_m
-        ok &= self.geometry.height_above_floor(p) >= pc.min_altitude_m
+        g = self.geometry
+        if own:
+            ok = g.clearance_among(p, own) >= c + step
+            ok &= g.clearance_among(p, g.others(own)) >= c + pc.tracking_margin_m + step
+        else:
+            ok = g.clearance(p) >= c + pc.tracking_margin_m + step
+        ok &= g.height_above_floor(p) >= pc.min_altitude_m
         ok &= p[:, 2] <= self.home[2] + pc.max_altitude_m
         return ok
 

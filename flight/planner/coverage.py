@@ -279,7 +279,9 @@ def analyse_coverage(
 ) -> CoverageReport:
     """Coverage of the target cells by camera poses (reachability computed if not given)."""
     reach = (
-        reach if reach is not None else compute_reachability(ctx.geometry, ctx.camera, ctx.cells, ctx.limits)
+        reach
+        if reach is not None
+        else compute_reachability(ctx.geometry, ctx.camera, ctx.cells, ctx.limits, ctx.cell_element)
     )
     views = count_views(ctx.geometry, ctx.camera, ctx.cells, poses, ctx.criteria)
     pc = ctx.config.planner

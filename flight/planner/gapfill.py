@@ -20,7 +20,9 @@ MAX_CANDIDATES_PER_SEED = 16
 NEIGHBOUR_RADIUS_M = 0.75
 
 
-def _strip(ctx: PlanContext, v: np.ndarray, yaw: float, pitch: float, tangent: np.ndarray) -> Pass | None:
+def _strip(
+    ctx: PlanContext, v: np.ndarray, yaw: float, pitch: float, tangent: np.ndarray, own: frozenset[int]
+) -> Pass | None:
     """A straight pass through viewpoint v across the line of sight, clipped to what is feasible."""
     pc = ctx.config.planner
     fp_w, _ = ctx.camera.footprint_m(ctx.standoff_m)
@@ -36,7 +38,9 @@ def _strip(ctx: PlanContext, v: np.ndarray, yaw: float, pitch: float, tangent: n
     best = None
     for direction in (d, np.array([0.0, 0.0, 1.0])):
         line = np.array([v - half * direction, v + half * direction])
-        runs = clip_polyline(line, ctx.feasible, step_m=pc.clearance_sample_m / 2, min_length_m=2 * trigger)
+        runs = clip_polyline(
+            line, lambda q: ctx.feasible(q, own), step_m=pc.clearance_sample_m / 2, min_length_m=2 * trigger
+        )
         for pts, _seg in runs:
             a, b = pts[0], pts[-1]
             ab = b - a
@@ -59,6 +63,7 @@ def _strip(ctx: PlanContext, v: np.ndarray, yaw: float, pitch: float, tangent: n
         trigger_m=trigger,
         speed_m_s=pc.inspection_speed_m_s,
         kind="gap",
+        own=own,
     )
 
 
@@ -83,13 +88,19 @@ def fill_gaps(ctx: PlanContext, reach: Reachability, views: np.ndarray, start_in
         tree = cKDTree(sub.p)
         counts = np.array([len(x) for x in tree.query_ball_point(cells.p[open_cells], NEIGHBOUR_RADIUS_M)])
         seed = int(open_cells[int(np.argmax(counts))])
+        own = frozenset({ctx.element_index(ctx.surfaces[int(cells.surface[seed])].element)})
         cand = order[bounds[seed] : bounds[seed + 1]]
         if len(cand) > MAX_CANDIDATES_PER_SEED:
             cand = rng.choice(cand, MAX_CANDIDATES_PER_SEED, replace=False)
         strips: list[Pass] = []
         for k in cand:
             s = _strip(
-                ctx, reach.cand_p[k], float(reach.cand_yaw[k]), float(reach.cand_pitch[k]), cells.t1[seed]
+                ctx,
+                reach.cand_p[k],
+                float(reach.cand_yaw[k]),
+                float(reach.cand_pitch[k]),
+                cells.t1[seed],
+                own,
             )
             if s is not None:
                 strips.append(s)

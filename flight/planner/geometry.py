@@ -105,14 +105,20 @@ class StructureGeometry:
             self._element_of_geometry[gid] = i
         lo, hi = structure.bounds()
         self.bounds_lo, self.bounds_hi = lo, hi
+        self._meshes = [prism_mesh(el) for el in structure.elements]
+        self._subscenes: dict[frozenset[int], object] = {}
 
     # ------------------------------------------------------------ points
-    def inside_element(self, p: np.ndarray, margin_m: float = 0.0) -> np.ndarray:
-        """(N,) index of the element containing each point (-1 if none); `margin_m` > 0 grows
-        the elements vertically and horizontally (approximately, via radius) by that much."""
+    def inside_element(
+        self, p: np.ndarray, margin_m: float = 0.0, elements: frozenset[int] | None = None
+    ) -> np.ndarray:
+        """(N,) index of the element containing each point (-1 if none), among `elements` (all by
+        default); `margin_m` > 0 grows the elements (approximately, via radius) by that much."""
         p = np.asarray(p, dtype=np.float64).reshape(-1, 3)
         out = np.full(len(p), -1, dtype=np.int64)
         for i, (path, (z0, z1)) in enumerate(zip(self._paths, self._z, strict=True)):
+            if elements is not None and i not in elements:
+                continue
             zin = (p[:, 2] >= z0 - margin_m) & (p[:, 2] <= z1 + margin_m)
             if not np.any(zin):
                 continue
@@ -139,6 +145,31 @@ class StructureGeometry:
         d[inside] = -d[inside]
         return d
 
+    def clearance_among(self, p: np.ndarray, elements: frozenset[int]) -> np.ndarray:
+        """(N,) clearance from a subset of the elements only (inf for an empty subset)."""
+        o3d = import_open3d()
+        p = np.asarray(p, dtype=np.float64).reshape(-1, 3)
+        if not elements:
+            return np.full(len(p), np.inf)
+        if len(elements) == len(self._meshes):
+            return self.clearance(p)
+        scene = self._subscenes.get(elements)
+        if scene is None:
+            scene = o3d.t.geometry.RaycastingScene()
+            for i in sorted(elements):
+                verts, tris = self._meshes[i]
+                scene.add_triangles(
+                    o3d.core.Tensor(verts.astype(np.float32)), o3d.core.Tensor(tris.astype(np.uint32))
+                )
+            self._subscenes[elements] = scene
+        d = scene.compute_distance(o3d.core.Tensor(p.astype(np.float32))).numpy().astype(np.float64)
+        inside = self.inside_element(p, elements=elements) >= 0
+        d[inside] = -d[inside]
+        return d
+
+    def others(self, own: frozenset[int]) -> frozenset[int]:
+        return frozenset(range(len(self._meshes))) - own
+
     def height_above_floor(self, p: np.ndarray) -> np.ndarray:
         p = np.asarray(p, dtype=np.float64).reshape(-1, 3)
         return p[:, 2] - self.structure.floor_z(p[:, :2])
@@ -162,27 +193,33 @@ class StructureGeometry:
         return pts, seg
 
     def segment_min_clearance(
-        self, a: np.ndarray, b: np.ndarray, refine_below: float | np.ndarray | None = None
+        self,
+        a: np.ndarray,
+        b: np.ndarray,
+        refine_below: float | np.ndarray | None = None,
+        elements: frozenset[int] | None = None,
     ) -> np.ndarray:
         """(N,) lower bound of the clearance along each segment a[i] -> b[i]: the sampled
         clearance less half the sample step (negative when a segment enters an element).
 
         With `refine_below`, segments are first sampled every COARSE_STEP_M and only the
         stretches whose coarse bound falls below the threshold are sampled finely: the result
-        is still a lower bound, and exact to the fine step wherever it is below the threshold."""
+        is still a lower bound, and exact to the fine step wherever it is below the threshold.
+        With `elements`, only those elements count."""
+        clear = self.clearance if elements is None else (lambda q: self.clearance_among(q, elements))
         a = np.asarray(a, dtype=np.float64).reshape(-1, 3)
         b = np.asarray(b, dtype=np.float64).reshape(-1, 3)
         if len(a) == 0:
             return np.zeros(0)
         if refine_below is None:
             pts, seg = self.sample_segments(a, b)
-            c = self.clearance(pts)
+            c = clear(pts)
             out = np.full(len(a), np.inf)
             np.minimum.at(out, seg, c)
             return out - self.sample_step_m / 2.0
         thr = np.broadcast_to(np.asarray(refine_below, dtype=np.float64), (len(a),))
         pts, seg = self.sample_segments(a, b, COARSE_STEP_M)
-        c = self.clearance(pts)
+        c = clear(pts)
         same = seg[1:] == seg[:-1]
         i0 = np.flatnonzero(same)  # coarse intervals [i0, i0 + 1]
         gap = np.linalg.norm(pts[i0 + 1] - pts[i0], axis=1)
@@ -193,7 +230,7 @@ class StructureGeometry:
         np.minimum.at(out, seg[i0[~low]], bound[~low])
         if np.any(low):
             j = i0[low]
-            fine = self.segment_min_clearance(pts[j], pts[j + 1])
+            fine = self.segment_min_clearance(pts[j], pts[j + 1], elements=elements)
             np.minimum.at(out, seg[j], fine)
         return out
 

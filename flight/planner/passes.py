@@ -30,6 +30,7 @@ class Pass:
     speed_m_s: float
     closed: bool = False  # a loop (points[0] == points[-1]) that may start at any vertex
     kind: str = "scan"  # scan | row | gap
+    own: frozenset[int] = frozenset()  # elements it images (flown at the standoff, others with margin)
 
     def __post_init__(self) -> None:
         self.points = np.asarray(self.points, dtype=np.float64).reshape(-1, 3)

@@ -59,7 +59,10 @@ def element_scan(ctx: PlanContext, element_index: int) -> list[Pass]:
             el.footprint_xy, ctx.standoff_m, float(zk), np.radians(pc.corner_step_deg)
         )
         yaw, pitch, roi = face_pointing(loop[:-1], loop[1:], look, is_arc, 0.0, pc.corner_pointing == "roi")
-        runs = clip_polyline(loop, ctx.feasible, step_m=pc.clearance_sample_m / 2, min_length_m=trigger)
+        own = frozenset({element_index})
+        runs = clip_polyline(
+            loop, lambda q, o=own: ctx.feasible(q, o), step_m=pc.clearance_sample_m / 2, min_length_m=trigger
+        )
         full = len(runs) == 1 and len(runs[0][0]) == len(loop) and np.allclose(runs[0][0], loop)
         if len(runs) >= 2:
             # a clipped loop: join the run that ends at the loop's end with the one that starts at its start
@@ -83,6 +86,7 @@ def element_scan(ctx: PlanContext, element_index: int) -> list[Pass]:
                     speed_m_s=pc.inspection_speed_m_s,
                     closed=full,
                     kind="scan",
+                    own=own,
                 )
             )
     return out
@@ -111,6 +115,7 @@ def underside_rows(ctx: PlanContext, surface_index: int) -> list[Pass]:
     z_cam = s.z_lo - ctx.standoff_m
     yaw = float(np.arctan2(ax[1], ax[0]))
     ext = pc.pass_extension_fraction * fp_along
+    own = frozenset({ctx.element_index(s.element)})
     out: list[Pass] = []
     for ri, vk in enumerate(rows_v):
         band = np.abs(v - vk) <= fp_across / 2.0
@@ -120,7 +125,9 @@ def underside_rows(ctx: PlanContext, surface_index: int) -> list[Pass]:
         a = u0 * ax + vk * ay
         b = u1 * ax + vk * ay
         line = np.array([[a[0], a[1], z_cam], [b[0], b[1], z_cam]])
-        runs = clip_polyline(line, ctx.feasible, step_m=pc.clearance_sample_m / 2, min_length_m=trigger)
+        runs = clip_polyline(
+            line, lambda q, o=own: ctx.feasible(q, o), step_m=pc.clearance_sample_m / 2, min_length_m=trigger
+        )
         for pi, (pts, seg) in enumerate(runs):
             out.append(
                 Pass(
@@ -134,6 +141,7 @@ def underside_rows(ctx: PlanContext, surface_index: int) -> list[Pass]:
                     trigger_m=trigger,
                     speed_m_s=pc.inspection_speed_m_s,
                     kind="row",
+                    own=own,
                 )
             )
     return out

@@ -245,7 +245,7 @@ def plan_inspection(
     step("structure scans and underside rows")
     passes = structure_patterns(ctx)
     step("reachability")
-    reach = compute_reachability(ctx.geometry, camera, ctx.cells, ctx.limits)
+    reach = compute_reachability(ctx.geometry, camera, ctx.cells, ctx.limits, ctx.cell_element)
     if pc.gap_fill:
         step("gap filling")
         poses = CameraPoses.concat([p.camera_poses(i) for i, p in enumerate(passes)])

@@ -31,6 +31,7 @@ class ViewLimits:
     gsd_max_m: float
     max_incidence_rad: float
     min_clearance_m: float
+    tracking_margin_m: float  # kept on top of min_clearance from the elements not being imaged
     min_altitude_m: float
     max_altitude_z_m: float  # world z
 
@@ -62,7 +63,10 @@ def compute_reachability(
     camera: PlanningCamera,
     cells: SurfaceCells,
     limits: ViewLimits,
+    cell_element: np.ndarray | None = None,
 ) -> Reachability:
+    """`cell_element` (M,): the element each cell belongs to; viewpoints keep the minimum
+    clearance from it and the tracking margin on top from every other element."""
     m = len(cells)
     local = candidate_directions(limits.max_incidence_rad, limits.standoff_m, limits.min_clearance_m)
     cos_t = local[:, 2]
@@ -90,7 +94,18 @@ def compute_reachability(
     stage = np.zeros(len(V), dtype=np.int64)  # how far each candidate got (1 = passed clearance, ...)
     alive = np.ones(len(V), dtype=bool)
     if len(V):
-        ok = geometry.clearance(V) >= limits.min_clearance_m
+        ok = np.zeros(len(V), dtype=bool)
+        owner = cell_element[cell_idx] if cell_element is not None else np.full(len(V), -1)
+        for e in np.unique(owner):
+            sel = owner == e
+            if e < 0:
+                ok[sel] = geometry.clearance(V[sel]) >= limits.min_clearance_m + limits.tracking_margin_m
+                continue
+            own = frozenset({int(e)})
+            ok[sel] = (geometry.clearance_among(V[sel], own) >= limits.min_clearance_m) & (
+                geometry.clearance_among(V[sel], geometry.others(own))
+                >= limits.min_clearance_m + limits.tracking_margin_m
+            )
         stage[ok] = 1
         alive &= ok
         h = geometry.height_above_floor(V)

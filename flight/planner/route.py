@@ -22,6 +22,7 @@ from flight.planner.energy import Cost, hover_cost, path_cost, vertical_cost
 from flight.planner.passes import Pass
 from flight.planner.transit import TransitPlanner
 
+APPROACH_M = 2.0  # the end of a long transit is flown at the pass's speed
 ROUTE_EXACT_FRACTION = 0.75  # plan the real way home once a sortie has used this share of its energy
 RETURN_GUESS_FACTOR = 2.0
 
@@ -33,6 +34,7 @@ class Leg:
     speed_m_s: float
     cost: Cost
     pass_: Pass | None = None
+    approach_speed_m_s: float | None = None  # speed of the last segment, when it differs
 
 
 @dataclass
@@ -117,17 +119,37 @@ class SortieBuilder:
                 "comes too close to the structure"
             )
 
-    def _transit_leg(self, a: np.ndarray, b: np.ndarray, entry: bool = False, leave: bool = False) -> Leg:
+    def _transit_leg(
+        self,
+        a: np.ndarray,
+        b: np.ndarray,
+        own: frozenset[int],
+        entry: bool = False,
+        leave: bool = False,
+        approach_speed: float | None = None,
+    ) -> Leg:
+        """A safe transit a -> b. A long one is flown at transit speed, except its last
+        APPROACH_M (an extra waypoint on the final segment), flown at `approach_speed`, so the
+        vehicle does not overshoot the start of a pass next to the structure."""
         pc = self.ctx.config.planner
-        pts = self.transits.route(a, b)
+        v = self.ctx.config.vehicle
+        pts = self.transits.route(a, b, own)
         if pc.entrance_altitude_m is not None and (entry or leave):
-            pts = self._entrance_exit(a, b, pts, entry, leave)
+            pts = self._entrance_exit(a, b, pts, own, entry, leave)
         length = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
-        v = pc.transit_speed_m_s if length >= pc.fast_transit_min_m else pc.inspection_speed_m_s
-        return Leg("transit", pts, v, path_cost(pts, v, self.ctx.config.vehicle))
+        fast = length >= pc.fast_transit_min_m
+        speed = pc.transit_speed_m_s if fast else pc.inspection_speed_m_s
+        if not fast or approach_speed is None:
+            return Leg("transit", pts, speed, path_cost(pts, speed, v))
+        last = float(np.linalg.norm(pts[-1] - pts[-2]))
+        if last > APPROACH_M + 0.5:
+            mid = pts[-1] + (pts[-2] - pts[-1]) * (APPROACH_M / last)
+            pts = np.vstack([pts[:-1], mid[None], pts[-1:]])
+        cost = path_cost(pts[:-1], speed, v) + path_cost(pts[-2:], approach_speed, v)
+        return Leg("transit", pts, speed, cost, approach_speed_m_s=approach_speed)
 
     def _entrance_exit(
-        self, a: np.ndarray, b: np.ndarray, pts: np.ndarray, entry: bool, leave: bool
+        self, a: np.ndarray, b: np.ndarray, pts: np.ndarray, own: frozenset[int], entry: bool, leave: bool
     ) -> np.ndarray:
         """QGroundControl's entrance/exit altitude: climb straight up to it when leaving a structure
         scan, arrive above the next scan's start at it and descend straight down (each only when
@@ -136,14 +158,14 @@ class SortieBuilder:
         z = self.home[2] + float(pc.entrance_altitude_m)  # type: ignore[arg-type]
         start, end = a, b
         above_a, above_b = np.array([a[0], a[1], z]), np.array([b[0], b[1], z])
-        if leave and self.transits.segment_ok(a, above_a, pc.min_clearance_m):
+        if leave and self.transits.legs_ok(a, above_a, own)[0]:
             start = above_a
-        if entry and self.transits.segment_ok(above_b, b, pc.min_clearance_m):
+        if entry and self.transits.legs_ok(above_b, b, own)[0]:
             end = above_b
         if start is a and end is b:
             return pts
         try:
-            mid = self.transits.route(start, end)
+            mid = self.transits.route(start, end, own)
         except PlanningError:
             return pts
         parts = ([a[None]] if start is not a else []) + [mid] + ([b[None]] if end is not b else [])
@@ -155,13 +177,13 @@ class SortieBuilder:
         cost = path_cost(p.points, p.speed_m_s, v) + hover_cost(v, pc.settle_s)
         return Leg("pass", p.points, p.speed_m_s, cost, pass_=p)
 
-    def _return_cost(self, p: np.ndarray, exact: bool) -> Cost:
+    def _return_cost(self, p: np.ndarray, own: frozenset[int], exact: bool) -> Cost:
         """The way home from p and the landing: the actual transit when `exact`, otherwise a rough
         guess (RETURN_GUESS_FACTOR x the straight line), used only far from the battery limit."""
         pc = self.ctx.config.planner
         v = self.ctx.config.vehicle
         if exact:
-            pts = self.transits.route(p, self.top)
+            pts = self.transits.route(p, self.top, own)
         else:
             pts = np.array([p, p + RETURN_GUESS_FACTOR * (self.top - p)])
         return path_cost(pts, pc.transit_speed_m_s, v) + vertical_cost(pc.takeoff_altitude_m, v, up=False)
@@ -180,10 +202,10 @@ class SortieBuilder:
         )
         return s
 
-    def _close(self, s: Sortie, here: np.ndarray, leave: bool = False) -> None:
+    def _close(self, s: Sortie, here: np.ndarray, own: frozenset[int], leave: bool = False) -> None:
         pc = self.ctx.config.planner
         v = self.ctx.config.vehicle
-        s.legs.append(self._transit_leg(here, self.top, leave=leave))
+        s.legs.append(self._transit_leg(here, self.top, own, leave=leave))
         s.legs.append(
             Leg(
                 "land",
@@ -202,24 +224,33 @@ class SortieBuilder:
         limit = self.ctx.config.vehicle.mission_item_limit - RETURN_ITEMS
         n_items = BASE_ITEMS
         prev_group = None
+        here_own: frozenset[int] = frozenset()
         for p in ordered:
             entry = p.group != prev_group and p.group.startswith("scan:")
             leave = prev_group is not None and prev_group != p.group and prev_group.startswith("scan:")
-            t_in = self._transit_leg(here, p.start, entry=entry, leave=leave)
+            t_in = self._transit_leg(
+                here, p.start, here_own | p.own, entry=entry, leave=leave, approach_speed=p.speed_m_s
+            )
             leg = self._pass_leg(p)
             add_items = self.item_count(p) + len(t_in.points) - 2
             back = self._return_cost(
-                p.end, exact=used + t_in.cost.energy_wh + leg.cost.energy_wh > ROUTE_EXACT_FRACTION * usable
+                p.end,
+                p.own,
+                exact=used + t_in.cost.energy_wh + leg.cost.energy_wh > ROUTE_EXACT_FRACTION * usable,
             )
             too_much = used + t_in.cost.energy_wh + leg.cost.energy_wh + back.energy_wh > usable
             if (too_much or n_items + add_items > limit) and len(cur.legs) > 1:
-                self._close(cur, here, leave=prev_group is not None and prev_group.startswith("scan:"))
+                self._close(
+                    cur, here, here_own, leave=prev_group is not None and prev_group.startswith("scan:")
+                )
                 sorties.append(cur)
                 cur = self._open(len(sorties) + 1)
                 here = self.top.copy()
                 used = cur.cost.energy_wh
                 n_items = BASE_ITEMS
-                t_in = self._transit_leg(here, p.start, entry=p.group.startswith("scan:"))
+                t_in = self._transit_leg(
+                    here, p.start, p.own, entry=p.group.startswith("scan:"), approach_speed=p.speed_m_s
+                )
                 add_items = self.item_count(p) + len(t_in.points) - 2
                 if n_items + add_items > limit:
                     raise PlanningError(
@@ -236,8 +267,9 @@ class SortieBuilder:
             used += t_in.cost.energy_wh + leg.cost.energy_wh
             n_items += add_items
             here = p.end.copy()
+            here_own = p.own
             prev_group = p.group
-        self._close(cur, here, leave=prev_group is not None and prev_group.startswith("scan:"))
+        self._close(cur, here, here_own, leave=prev_group is not None and prev_group.startswith("scan:"))
         sorties.append(cur)
         for s in sorties:
             if s.cost.energy_wh > usable + 1e-6:

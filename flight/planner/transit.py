@@ -29,7 +29,6 @@ _OFFSETS = np.array(
     ],
     dtype=np.int64,
 )
-_STRAIGHT_MARGIN_M = 0.0  # segment_min_clearance is already a lower bound
 PENALTY = 4.0  # cost factor for nodes at the minimum clearance (1 at the transit clearance)
 MAX_ATTACH_CANDIDATES = 600
 HEURISTIC_WEIGHT = 1.5  # weighted A*: paths at most 1.5x the cheapest, found much faster
@@ -77,7 +76,7 @@ class TransitPlanner:
         nodes = lo + res * np.stack([ii.ravel(), jj.ravel(), kk.ravel()], axis=1)
         half_diag = res * np.sqrt(3.0) / 2.0
         clear = g.clearance(nodes)
-        ok = clear >= pc.min_clearance_m + half_diag + _STRAIGHT_MARGIN_M
+        ok = clear >= pc.min_clearance_m + pc.tracking_margin_m + half_diag
         ok &= g.height_above_floor(nodes) >= pc.min_altitude_m + res
         ok &= nodes[:, 2] <= self.ctx.home[2] + pc.max_altitude_m
         free = ok.reshape(self.shape)
@@ -98,14 +97,29 @@ class TransitPlanner:
 
     # -------------------------------------------------------------- checks
     def segment_ok(self, a: np.ndarray, b: np.ndarray, clearance_m: float) -> bool:
+        """One segment keeping `clearance_m` from every element, the altitude limits and the ceiling."""
+        a, b = np.asarray(a, dtype=np.float64)[None], np.asarray(b, dtype=np.float64)[None]
+        return bool(self._segments_ok(a, b, clearance_m)[0])
+
+    def legs_ok(self, a: np.ndarray, b: np.ndarray, own: frozenset[int]) -> np.ndarray:
+        """Segments a[i] -> b[i] that keep the minimum clearance plus the tracking margin from every
+        element not in `own`, and from `own` (the elements the passes at their ends image) as much
+        clearance as their ends have, capped at that and never below the minimum."""
         g = self.ctx.geometry
         pc = self.ctx.config.planner
-        a, b = np.asarray(a, dtype=np.float64)[None], np.asarray(b, dtype=np.float64)[None]
-        if g.segment_min_clearance(a, b, refine_below=clearance_m)[0] < clearance_m:
-            return False
-        if g.segment_min_height(a, b)[0] < pc.min_altitude_m - 1e-9:
-            return False
-        return max(a[0, 2], b[0, 2]) <= self.ctx.home[2] + pc.max_altitude_m + 1e-9
+        a = np.asarray(a, dtype=np.float64).reshape(-1, 3)
+        b = np.asarray(b, dtype=np.float64).reshape(-1, 3)
+        c, m = pc.min_clearance_m, pc.tracking_margin_m
+        if not own:
+            return self._segments_ok(a, b, c + m)
+        others = g.others(own)
+        ok = g.segment_min_clearance(a, b, refine_below=c + m, elements=others) >= c + m
+        ends = np.minimum(g.clearance_among(a, own), g.clearance_among(b, own))
+        need_own = np.maximum(c, np.minimum(c + m, ends - g.sample_step_m))
+        ok &= g.segment_min_clearance(a, b, refine_below=need_own, elements=own) >= need_own
+        ok &= g.segment_min_height(a, b) >= pc.min_altitude_m - 1e-9
+        ok &= np.maximum(a[:, 2], b[:, 2]) <= self.ctx.home[2] + pc.max_altitude_m + 1e-9
+        return ok
 
     def _index(self, p: np.ndarray) -> np.ndarray:
         return np.clip(np.round((p - self.lo) / self.res).astype(np.int64), 0, self.shape - 1)
@@ -122,9 +136,8 @@ class TransitPlanner:
         ok &= np.maximum(a[:, 2], b[:, 2]) <= self.ctx.home[2] + pc.max_altitude_m + 1e-9
         return ok
 
-    def _attach(self, p: np.ndarray) -> list[int]:
-        """Free grid nodes near p reachable from it by a straight segment keeping min clearance."""
-        pc = self.ctx.config.planner
+    def _attach(self, p: np.ndarray, own: frozenset[int]) -> list[int]:
+        """Free grid nodes near p reachable from it by a straight leg (see `legs_ok`)."""
         c = self._index(p)
         for radius in (3, 6, 12, 24):
             lo = np.maximum(c - radius, 0)
@@ -135,9 +148,7 @@ class TransitPlanner:
                 continue
             pos = self.lo + self.res * idx
             order = np.argsort(np.linalg.norm(pos - p, axis=1))[:MAX_ATTACH_CANDIDATES]
-            ok = self._segments_ok(
-                np.repeat(p[None], len(order), axis=0), pos[order], pc.min_clearance_m + _STRAIGHT_MARGIN_M
-            )
+            ok = self.legs_ok(np.repeat(p[None], len(order), axis=0), pos[order], own)
             found = [self._flat(idx[j]) for j in order[ok][:6]]
             if found:
                 return found
@@ -186,41 +197,53 @@ class TransitPlanner:
                     )
         return None
 
-    def _shortcut(self, pts: list[np.ndarray], clear: np.ndarray) -> list[np.ndarray]:
+    def _shortcut(self, pts: list[np.ndarray], clear: np.ndarray, own: frozenset[int]) -> list[np.ndarray]:
         """Greedy line-of-sight shortening: jump to the furthest point whose straight segment keeps
-        the clearance of the path it replaces (capped at the transit clearance)."""
+        the clearance of the path it replaces (capped at the transit clearance); legs touching
+        the ends follow `legs_ok`."""
         pc = self.ctx.config.planner
         P = np.asarray(pts)
         out = [P[0]]
         i, n = 0, len(P)
+        floor = pc.min_clearance_m + pc.tracking_margin_m
         while i < n - 1:
             js = np.arange(n - 1, i, -1)
-            need = np.array([min(pc.transit_clearance_m, float(clear[i : j + 1].min())) for j in js])
-            need = np.maximum(need, pc.min_clearance_m + _STRAIGHT_MARGIN_M)
+            need = np.array(
+                [
+                    max(min(pc.transit_clearance_m, float(clear[i + 1 : j].min(initial=np.inf))), floor)
+                    for j in js
+                ]
+            )
             ok = self._segments_ok(np.repeat(P[i][None], len(js), axis=0), P[js], need)
+            end_legs = (js == n - 1) | (i == 0)
+            if np.any(end_legs):
+                ok[end_legs] = self.legs_ok(
+                    np.repeat(P[i][None], int(end_legs.sum()), axis=0), P[js[end_legs]], own
+                )
             j = int(js[np.argmax(ok)]) if np.any(ok) else i + 1
             out.append(P[j])
             i = j
         return out
 
-    def route(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """(K, 3) waypoints from a to b (both included) that keep the clearance."""
+    def route(self, a: np.ndarray, b: np.ndarray, own: frozenset[int] = frozenset()) -> np.ndarray:
+        """(K, 3) waypoints from a to b (both included) that keep the clearance; `own`: the elements
+        imaged by the passes at a and b (see `legs_ok`)."""
         a = np.asarray(a, dtype=np.float64)
         b = np.asarray(b, dtype=np.float64)
-        key = (tuple(np.round(a, 4)), tuple(np.round(b, 4)))
+        key = (tuple(np.round(a, 4)), tuple(np.round(b, 4)), own)
         if key in self._cache:
             return self._cache[key]
         pc = self.ctx.config.planner
-        if self.segment_ok(a, b, pc.min_clearance_m + _STRAIGHT_MARGIN_M):
+        if self.legs_ok(a, b, own)[0]:
             out = np.array([a, b])
         else:
-            starts, goals = self._attach(a), self._attach(b)
+            starts, goals = self._attach(a, own), self._attach(b, own)
             if not starts or not goals:
                 which = "start" if not starts else "end"
                 p = a if not starts else b
                 raise PlanningError(
                     f"no safe transit: the {which} point {np.round(p, 2).tolist()} has no clear "
-                    f"way out to free space (clearance {pc.transit_clearance_m} m)"
+                    f"way out to free space (clearance {pc.min_clearance_m + pc.tracking_margin_m:.2f} m)"
                 )
             path = self._astar(starts, goals, b)
             if path is None:
@@ -237,10 +260,10 @@ class TransitPlanner:
                     self.ctx.geometry.clearance(b[None]),
                 ]
             )
-            out = np.array(self._shortcut(pts, clear))
+            out = np.array(self._shortcut(pts, clear, own))
         self._cache[key] = out
         return out
 
-    def length(self, a: np.ndarray, b: np.ndarray) -> float:
-        r = self.route(a, b)
+    def length(self, a: np.ndarray, b: np.ndarray, own: frozenset[int] = frozenset()) -> float:
+        r = self.route(a, b, own)
         return float(np.linalg.norm(np.diff(r, axis=0), axis=1).sum())

@@ -136,3 +136,60 @@ def test_config_round_trips_through_yaml(tmp_path):
     path.write_text(yaml.safe_dump({"planner": {"gsd_mm": -1}}))
     with pytest.raises(ValueError, match=r"planner.gsd_mm"):
         FlightConfig.from_yaml(path)
+
+
+def test_corner_pointing_by_region_of_interest(one_pier):
+    cfg = FlightConfig()
+    cfg.planner.gsd_mm = 6.0
+    cfg.planner.gap_fill = False
+    yaw = plan_inspection(one_pier, sim_stereo_camera(), cfg)
+    cfg.planner.corner_pointing = "roi"
+    roi = plan_inspection(one_pier, sim_stereo_camera(), cfg)
+    cmds = [it.command for it in roi.missions[0]]
+    assert mavlink.MAV_CMD_DO_SET_ROI_LOCATION in cmds and mavlink.MAV_CMD_DO_SET_ROI_NONE in cmds
+    # every ROI is followed (after the corner) by ROI_NONE before the next fixed heading
+    opened = False
+    for c in cmds:
+        if c == mavlink.MAV_CMD_DO_SET_ROI_LOCATION:
+            opened = True
+        elif c == mavlink.MAV_CMD_CONDITION_YAW:
+            assert not opened
+        elif c == mavlink.MAV_CMD_DO_SET_ROI_NONE:
+            opened = False
+    assert roi.coverage.coverage_of_reachable >= yaw.coverage.coverage_of_reachable - 0.02
+
+
+def test_telemetry_record_conventions(tmp_path, one_pier):
+    import math
+
+    from flight.link.connection import VehicleState
+    from flight.link.display import FlightView, render
+    from flight.link.telemetry import TelemetryCsv, record_from_state
+    from flightlog.writer import TELEMETRY_HEADER
+
+    a = one_pier.anchor
+    s = VehicleState(
+        lat_deg=a.lat_deg,
+        lon_deg=a.lon_deg,
+        alt_amsl_m=a.alt_m + 3.0,
+        v_ned_m_s=(1.0, 2.0, -0.5),
+        roll_rad=0.1,
+        pitch_rad=0.2,
+        yaw_ned_rad=0.0,
+        mode="AUTO",
+        armed=True,
+        mission_current=5,
+    )
+    rec = record_from_state(s, a, t_ns=123)
+    assert (rec.x_enu_m, rec.y_enu_m) == pytest.approx((0.0, 0.0), abs=1e-6) and rec.z_enu_m == pytest.approx(
+        3.0
+    )
+    assert (rec.vx_enu_m_s, rec.vy_enu_m_s, rec.vz_enu_m_s) == (2.0, 1.0, 0.5)
+    assert rec.yaw_enu_rad == pytest.approx(math.pi / 2)  # heading north = ENU yaw 90 deg
+    out = TelemetryCsv(tmp_path)
+    out.write(rec)
+    out.close()
+    lines = (tmp_path / "mav0" / "telemetry" / "data.csv").read_text().splitlines()
+    assert lines[0] == TELEMETRY_HEADER and lines[1].startswith("123,")
+    assert TelemetryCsv(tmp_path).path.parent.name == "telemetry_gcs"  # never writes into someone else's file
+    render(VehicleState(), FlightView(1, 2, 10))  # no data yet: still draws

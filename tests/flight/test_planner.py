@@ -65,7 +65,9 @@ def test_default_bridge_plan_covers_the_reachable_surface(default_plan):
     assert default_plan.warnings and "girder2 walls" in default_plan.warnings[0]
     rows = {r.name: r for r in cov.per_surface()}
     for pier in ("pier1 walls", "pier2 walls"):
-        assert rows[pier].coverage_of_total >= 0.95
+        # all but the top of the long faces, under the cap overhang (1 m + the tracking margin from it)
+        assert rows[pier].coverage_of_total >= 0.85
+        assert rows[pier].coverage_of_reachable >= 0.98
     assert rows["deck walls"].coverage_of_reachable >= 0.95
 
 
