@@ -8,6 +8,7 @@ the exposure time, with the head moving at its current velocity.
 from __future__ import annotations
 
 import itertools
+import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
@@ -68,19 +69,19 @@ class StereoRenderer:
     ) -> dict[str, RenderedView]:
         """Both cameras at the head pose (4x4). With motion blur on, v_world (m/s) and omega_world (rad/s)
         of the head move it during the exposure."""
-        import time
-
-        t0 = time.perf_counter()
         cams = list(self.calibrations)
-        rad, labels, depth = self._radiance(T_world_head, cams)
+        rad, labels, depth = self._radiance(T_world_head, cams)  # depth and labels: mid-exposure
         samples = self._blur_samples(depth, v_world, omega_world)
-        if samples > 1:
-            acc = [r.copy() for r in rad]
+        if samples > 1:  # average sub-frames spread evenly over the exposure
             texp = self.response.exposure_s
-            for k in range(1, samples):
-                dt = texp * (k / (samples - 1) - 0.5)
-                T = _advance(T_world_head, v_world, omega_world, dt)
-                r_k, _, _ = self._radiance(T, cams)
+            acc = [np.zeros_like(r) for r in rad]
+            for k in range(samples):
+                dt = texp * ((k + 0.5) / samples - 0.5)
+                r_k = (
+                    rad
+                    if abs(dt) < 1e-12
+                    else self._radiance(_advance(T_world_head, v_world, omega_world, dt), cams)[0]
+                )
                 for i in range(len(cams)):
                     acc[i] += r_k[i]
             rad = [a / samples for a in acc]
@@ -98,13 +99,10 @@ class StereoRenderer:
         self.response.update(float(np.mean(means)))
         self.timings.sensor_s += time.perf_counter() - t1
         self.timings.frames += 1
-        del t0
         return out
 
     # ------------------------------------------------------------ internals
     def _radiance(self, T_world_head: np.ndarray, cams: list[str]):
-        import time
-
         t0 = time.perf_counter()
         n = [len(self.rays[c].z) for c in cams]
         rays = np.empty((sum(n), 6), dtype=np.float32)

@@ -62,6 +62,9 @@ class TextureConfig(_Model):
     ground_texel_m: float = Field(0.004, gt=0.0005)
     ground_tile_m: float = Field(6.0, gt=0.1)  # ground and water textures repeat with this period
     ground_lightmap_texel_m: float = Field(0.25, gt=0.01)
+    road_tile_m: float = Field(1.0, gt=0.05)
+    rebar_tile_m: float = Field(0.25, gt=0.01)
+    rebar_texel_m: float = Field(0.001, gt=0.0001)
     base_albedo: float = Field(0.55, gt=0.0, lt=1.0)
     albedo_spread: float = Field(0.06, ge=0.0)  # element-to-element variation of the base albedo
     noise_contrast: float = Field(0.16, ge=0.0)  # multi-scale noise (relative albedo)

@@ -463,32 +463,33 @@ class BridgeWorld:
                     )
                 )
             else:
-                tile = (
-                    tex.ground_tile_m
-                    if f.material in ("ground", "water")
-                    else 1.0
-                    if f.material == "road"
-                    else 0.25
-                )
-                texel = tex.ground_texel_m if f.material != "rebar" else 0.001
-                n = max(_ALIGN, round(tile / texel / _ALIGN) * _ALIGN)
-                looks.append(
-                    FaceLook(
-                        seed=seed,
-                        base_albedo=0.2,
-                        wrap=True,
-                        texel_m=tile / n,
-                        baked_light=False,
-                        cracks=[],
-                        spalls=[],
-                        distractors=[],
-                        formwork=False,
-                        tie_holes=False,
-                        material=f.material,
-                        tile_m=tile,
-                    )
-                )
+                looks.append(self._tile_look(f.material, seed))
         return looks
+
+    def _tile_look(self, material: str, seed: int) -> FaceLook:
+        """A repeating texture (ground, water, road, rebar): a whole number of aligned texels per period."""
+        tex = self.config.texture
+        tile, texel = {
+            "ground": (tex.ground_tile_m, tex.ground_texel_m),
+            "water": (tex.ground_tile_m, tex.ground_texel_m),
+            "road": (tex.road_tile_m, tex.ground_texel_m),
+            "rebar": (tex.rebar_tile_m, tex.rebar_texel_m),
+        }[material]
+        n = max(_ALIGN, round(tile / texel / _ALIGN) * _ALIGN)
+        return FaceLook(
+            seed=seed,
+            base_albedo=0.2,
+            wrap=True,
+            texel_m=tile / n,
+            baked_light=False,
+            cracks=[],
+            spalls=[],
+            distractors=[],
+            formwork=False,
+            tie_holes=False,
+            material=material,
+            tile_m=tile,
+        )
 
     def _build_mesh(self) -> None:
         parts: list[MeshPart] = []
@@ -528,25 +529,7 @@ class BridgeWorld:
                     host_face=f.index,
                 )
                 self.faces.append(rebar_face)
-                tex = self.config.texture
-                n = max(_ALIGN, round(0.25 / 0.001 / _ALIGN) * _ALIGN)
-                self.looks.append(
-                    FaceLook(
-                        seed=int(self._rng.integers(1, 2**31 - 1)),
-                        base_albedo=0.2,
-                        wrap=True,
-                        texel_m=0.25 / n,
-                        baked_light=False,
-                        cracks=[],
-                        spalls=[],
-                        distractors=[],
-                        formwork=False,
-                        tie_holes=False,
-                        material="rebar",
-                        tile_m=0.25,
-                    )
-                )
-                del tex
+                self.looks.append(self._tile_look("rebar", int(self._rng.integers(1, 2**31 - 1))))
                 for s, sb in bars:
                     rp = rebar_mesh(f, s, sb, rebar_face.index)
                     if rp is not None:
