@@ -39,13 +39,16 @@ class SurfaceShader:
         self.inv_texel = inv.astype(np.float32)
         period = np.where([world.looks[f.index].wrap for f in faces], atlas.tile_texels, 1 << 40)
         self.period = period.astype(np.float32)
+        # Index arithmetic in int32 when the atlas allows (twice as fast as int64 in numpy).
+        it = self.index_dtype = np.int32 if atlas.data.size < 2**31 - 1 else np.int64
         lv = np.arange(N_LEVELS)
-        self.side = (atlas.tile_texels[:, None] >> lv[None, :]).reshape(-1)  # tile side per (face, level)
-        self.max_x = ((atlas.tiles_u * atlas.tile_texels)[:, None] >> lv[None, :]).reshape(-1) - 1
-        self.max_y = ((atlas.tiles_v * atlas.tile_texels)[:, None] >> lv[None, :]).reshape(-1) - 1
-        self.first_tile = atlas.first_tile
-        self.tiles_u = atlas.tiles_u
-        self.base = atlas.base.reshape(-1)
+        self.side = (atlas.tile_texels[:, None] >> lv[None, :]).reshape(-1).astype(it)  # per (face, level)
+        width0, height0 = atlas.tiles_u * atlas.tile_texels, atlas.tiles_v * atlas.tile_texels
+        self.max_x = ((width0[:, None] >> lv[None, :]).reshape(-1) - 1).astype(it)
+        self.max_y = ((height0[:, None] >> lv[None, :]).reshape(-1) - 1).astype(it)
+        self.first_tile = atlas.first_tile.astype(it)
+        self.tiles_u = atlas.tiles_u.astype(it)
+        self.base = atlas.base.reshape(-1).astype(it)
         self.wrap = np.array([world.looks[f.index].wrap for f in faces])
         self.any_wrap_face = self.wrap.any()
         self.tri_face = tf.astype(np.int32)
@@ -71,7 +74,7 @@ class SurfaceShader:
         take = np.take
         hit = prim >= 0
         t = np.where(hit, t_hit, np.float32(0.0))
-        tri = np.where(hit, prim, 0)
+        tri = np.where(hit, prim, 0).astype(self.index_dtype)
         face = take(self.tri_face, tri)
         b1, b2 = bary[:, 0], bary[:, 1]
         tu = take(self.tu0, tri) + b1 * take(self.tu1, tri) + b2 * take(self.tu2, tri)
@@ -87,7 +90,8 @@ class SurfaceShader:
         # Footprint in level-0 texels: ray spread over the surface, stretched at grazing incidence.
         foot = t * pixel_angle_rad * take(self.inv_texel, face) / np.sqrt(np.maximum(cos, np.float32(0.05)))
         # round(log2(foot)) = exponent of foot * sqrt(2) in [0.5, 1) * 2^e, minus one
-        level = np.clip(np.frexp(foot * np.float32(np.sqrt(2.0)))[1] - 1, 0, N_LEVELS - 1).astype(np.int64)
+        level = np.frexp(foot * np.float32(np.sqrt(2.0)))[1] - 1
+        level = np.clip(level, 0, N_LEVELS - 1).astype(self.index_dtype)
         k = face * N_LEVELS + level
         scale = take(self.level_scale, level)
         x = tu * scale - np.float32(0.5)
@@ -97,8 +101,8 @@ class SurfaceShader:
         fx = x - x0f
         fy = y - y0f
         side = take(self.side, k)
-        x0 = x0f.astype(np.int64)
-        y0 = y0f.astype(np.int64)
+        x0 = x0f.astype(self.index_dtype)
+        y0 = y0f.astype(self.index_dtype)
         # Before the first texel centre: wrapped faces take the last column (the tile is the period),
         # the others clamp; past the last texel, clamp.
         if len(wrapped):
