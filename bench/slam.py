@@ -11,11 +11,17 @@ Baselines in the same run: VIO-only ATE for the ATE columns; for timings, the OR
 extraction of the same key frames (the part every visual front end pays).
 """
 
+# ruff: noqa: E402  (sys.path is fixed before the imports, see below)
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from pathlib import Path
+
+# run as `python bench/slam.py`, this file's folder comes first on sys.path and its name would
+# shadow the slam package
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
 
 import gtsam
 import numpy as np
@@ -211,8 +217,6 @@ def main() -> None:
     cfg = SlamConfig.from_yaml(args.config) if args.config else SlamConfig()
     log = args.log
     if args.render is not None:
-        import sys
-
         sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
         from tests.slam.test_sim_flight import record_sweep, slam_config
 
