@@ -49,7 +49,7 @@ def test_frames_without_vio_covariance_fall_back_to_the_drift_model(euroc_micro)
     slam = LoopClosingSlam(stereo_rig(log), Vocabulary.default())
     P = gtsam.Pose3()
     nan = np.full((6, 6), np.nan)
-    for k, pair in enumerate(pairs):
+    for pair in pairs:
         P = P.compose(gtsam.Pose3(gtsam.Rot3(), np.array([0.3, 0.0, 0.0])))
         out = slam.process(pair.t_ns, read_gray(pair.left), read_gray(pair.right), P, np.eye(4), nan)
         assert np.allclose(out.matrix(), P.matrix())  # no loop: the VIO pose comes back
