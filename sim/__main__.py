@@ -29,6 +29,9 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--config", type=Path, help="simulator YAML (sim.config.SimConfig); flags override it")
+    p.add_argument(
+        "--print-config", action="store_true", help="print the effective configuration as YAML and exit"
+    )
     p.add_argument("--host", help="bind address (default 127.0.0.1; 0.0.0.0 for remote stations)")
     p.add_argument("--port", type=int, help="UDP port to listen on (default 14555; 0 = any free port)")
     p.add_argument(
@@ -130,6 +133,11 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    if args.print_config:
+        import yaml
+
+        print(yaml.safe_dump(cfg.model_dump(mode="json"), sort_keys=False), end="")
+        return 0
     from sim.simulation import Simulation
 
     world = None

@@ -133,7 +133,7 @@ class Simulation:
         self._sync_link_faults()
         self._setpoint = self.autopilot.update(t, self._ap_dt)
         self._setpoint_t = t
-        if self._listeners and self._cycles % self._status_every == 0:
+        if self._cycles % self._status_every == 0:
             self._status = self.autopilot.status()
         self._cycles += 1
         if self.server is not None:

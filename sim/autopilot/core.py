@@ -204,7 +204,7 @@ class Autopilot:
             }
         )
         if wind != v.wind.cfg:
-            v.wind.set_config(wind, seed=int(v.wind.cfg.speed_m_s * 1000) + 7)
+            v.wind.set_config(wind)
 
     def set_param(self, name: str, value: float) -> tuple[bool, str]:
         try:

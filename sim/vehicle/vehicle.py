@@ -21,7 +21,6 @@ from sim.vehicle.gimbal import Gimbal, GimbalConfig
 from sim.vehicle.gps import GpsConfig, GpsReceiver
 from sim.vehicle.wind import WindConfig, WindModel
 
-
 SLOW_EVERY = 4  # physics steps per update of the slow models (50 Hz at 200 Hz physics)
 
 

@@ -38,11 +38,13 @@ class WindConfig(BaseModel):
 
 class WindModel:
     def __init__(self, config: WindConfig, seed: int):
-        self.set_config(config, seed)
+        self.seed = seed
+        self.set_config(config)
 
-    def set_config(self, config: WindConfig, seed: int) -> None:
+    def set_config(self, config: WindConfig) -> None:
+        """(Re)start with a new configuration; the gust sequence restarts from the seed."""
         self.cfg = config
-        self._rng = np.random.default_rng([seed, 0x57494E44])
+        self._rng = np.random.default_rng([self.seed, 0x57494E44])
         self._mean = config.mean_world()
         self._period_s = 1.0 / config.update_rate_hz
         self._phi = np.exp(-self._period_s / config.correlation_times_s())

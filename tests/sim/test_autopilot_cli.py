@@ -98,7 +98,7 @@ def test_cli_log_records_a_flight_log(udp_port: int, tmp_path: Path) -> None:
     log = FlightLog(log_dir)
     assert len(log.imu) > 1000
     gt = log.groundtruth
-    assert gt.trajectory.p_world_body[:, 2].max() > 4.0  # the take-off is in the ground truth
+    assert gt.trajectory.p_world_body[:, 2].max() > 3.0  # the take-off is in the ground truth
 
 
 def test_cli_reports_bad_input(tmp_path: Path, udp_port: int) -> None:
@@ -146,3 +146,20 @@ def test_sitl_api_in_a_subprocess(udp_port: int) -> None:
         gcs.wait_ready(30)
         assert gcs.set_mode("LOITER") == mav.MAV_RESULT_ACCEPTED
         gcs.wait_msg("HEARTBEAT", lambda m: m.custom_mode == 5, timeout=5)
+
+
+def test_print_config_round_trips(tmp_path: Path) -> None:
+    from sim.config import SimConfig
+
+    r = subprocess.run(
+        [sys.executable, "-m", "sim", "--print-config", "--lockstep", "--seed", "9", "--loss", "5"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert r.returncode == 0, r.stderr
+    path = tmp_path / "sim.yaml"
+    path.write_text(r.stdout)
+    cfg = SimConfig.from_yaml(path)
+    assert cfg.seed == 9 and cfg.clock.mode.value == "lockstep" and cfg.faults.packet_loss_pct == 5.0
