@@ -19,6 +19,7 @@ from sim.sensors.camera import CameraRays, StereoConfig
 from sim.sensors.exposure import SensorResponse
 from sim.sensors.shading import SurfaceShader
 from sim.world import BridgeWorld
+from sim.world.world import MISS
 
 
 @dataclass
@@ -125,7 +126,7 @@ class StereoRenderer:
         t1 = time.perf_counter()
         self.timings.cast_s += t1 - t0
         self.timings.rays += len(t_hit)
-        hit = prim >= 0
+        hit = prim != MISS
         rad = np.empty(len(t_hit), dtype=np.float32)
         lab = np.empty(len(t_hit), dtype=np.uint8)
         jobs = []

@@ -13,6 +13,7 @@ import numpy as np
 
 from sim.world import BridgeWorld
 from sim.world.texture import LABEL_MASK, N_LEVELS, RAD_PER_CODE
+from sim.world.world import MISS
 
 
 class SurfaceShader:
@@ -70,9 +71,9 @@ class SurfaceShader:
         pixel_angle_rad: np.ndarray,
     ) -> tuple[np.ndarray, np.ndarray]:
         """(radiance float32 (N,), class id uint8 (N,)) of rays along unit directions (dx, dy, dz) with their
-        cast results: distance, triangle (< 0: a miss, which sees the sky), barycentric (u, v), normal."""
+        cast results: distance, triangle (`MISS`: the ray sees the sky), barycentric (u, v), normal."""
         take = np.take
-        hit = prim >= 0
+        hit = prim != MISS
         t = np.where(hit, t_hit, np.float32(0.0))
         tri = np.where(hit, prim, 0).astype(self.index_dtype)
         face = take(self.tri_face, tri)

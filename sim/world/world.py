@@ -46,6 +46,7 @@ log = logging.getLogger(__name__)
 
 _SKY_MASK_ELEVATION_RAD = np.deg2rad(10.0)  # GNSS elevation mask for sky visibility
 _ANTENNA_HEIGHT_M = 0.05
+MISS = np.uint32(0xFFFFFFFF)  # open3d's RaycastingScene.INVALID_ID: the ray hit nothing
 _INSPECTION_STANDOFFS_M = (0.01, 0.4, 0.8, 1.2, 1.6)  # free space in front of a defect
 # Relative chance per m^2 that a defect lies on an element of this kind (piers, caps and girders
 # take the most water and load; the abutments' large faces would otherwise get most defects).
@@ -562,18 +563,18 @@ class BridgeWorld:
     def cast_rays(self, rays: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Like `cast` for an (N, 6) float32 array of origins and directions."""
         hits = self.cast_rays_full(rays)
-        return hits["t_hit"], hits["triangle"]
+        ids = hits["triangle"].astype(np.int64)
+        ids[ids == MISS] = -1
+        return hits["t_hit"], ids
 
     def cast_rays_full(self, rays: np.ndarray) -> dict[str, np.ndarray]:
-        """t_hit (N,), triangle (N,) int64 (-1: miss), barycentric (N, 2) and triangle normal (N, 3)."""
+        """open3d's results as arrays: t_hit (N,) (inf: miss), triangle (N,) uint32 (`MISS` where nothing
+        was hit), barycentric (N, 2) and triangle normal (N, 3)."""
         o3d = import_open3d()
         res = self.scene.cast_rays(o3d.core.Tensor.from_numpy(np.ascontiguousarray(rays, dtype=np.float32)))
-        t = res["t_hit"].numpy()
-        ids = res["primitive_ids"].numpy().astype(np.int64)
-        ids[~np.isfinite(t)] = -1
         return {
-            "t_hit": t,
-            "triangle": ids,
+            "t_hit": res["t_hit"].numpy(),
+            "triangle": res["primitive_ids"].numpy(),
             "barycentric": res["primitive_uvs"].numpy(),
             "normal": res["primitive_normals"].numpy(),
         }
