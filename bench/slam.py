@@ -183,23 +183,9 @@ def bench_pipeline(logdir: Path, vio_path: Path | None, cfg: SlamConfig, out: Pa
 
 
 def _plot(gt: Trajectory, vio: Trajectory, slam_traj: Trajectory, path: Path) -> None:
-    import matplotlib
+    from slam.plot import plot_trajectories
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig, axes = plt.subplots(1, 2, figsize=(12, 5))
-    for ax, (a, b, name) in zip(axes, ((0, 1, "top view (x, y)"), (0, 2, "side view (x, z)")), strict=True):
-        ax.plot(gt.p_world_body[:, a], gt.p_world_body[:, b], "k-", lw=1.5, label="ground truth")
-        ax.plot(vio.p_world_body[:, a], vio.p_world_body[:, b], "r-", lw=0.8, label="VIO")
-        ax.plot(slam_traj.p_world_body[:, a], slam_traj.p_world_body[:, b], "b-", lw=0.8, label="SLAM")
-        ax.set_title(name)
-        ax.set_aspect("equal")
-        ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    plot_trajectories({"ground truth": gt, "VIO": vio, "SLAM": slam_traj}, path, title=path.stem)
     console.print(f"plot: {path}")
 
 

@@ -37,12 +37,15 @@ def slam_command(
     config: Annotated[
         Path | None, typer.Option(help="SLAM config YAML (slam.SlamConfig; partial is fine)")
     ] = None,
+    plot: Annotated[
+        bool, typer.Option(help="write OUT's stem + .png: VIO and corrected paths, loops")
+    ] = True,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no progress bar or summary")] = False,
 ) -> None:
     """Close loops over LOGDIR on top of the VIO trajectory and optimise the pose graph (GTSAM).
 
     Writes OUT (full-rate corrected trajectory, TUM), OUT's stem + `.keyframes.tum`
-    (optimised key frames), `.g2o` (the pose graph) and `.loops.json` (loops and counts)."""
+    (optimised key frames), `.g2o` (the pose graph), `.loops.json` (loops and counts) and `.png` (a plot)."""
     import contextlib
 
     from flightlog import FlightLog, LogError, read_tum
@@ -63,6 +66,14 @@ def slam_command(
         typer.echo(f"error: {exc}", err=True)
         raise typer.Exit(2) from exc
     paths = write_outputs(result, slam, out)
+    if plot:
+        from slam.plot import plot_trajectories
+
+        kf = result.keyframes_optimised.p_world_body
+        loops = [(kf[m.old_id], kf[m.query_id]) for m in result.accepted]
+        paths["plot"] = plot_trajectories(
+            {"VIO": traj, "SLAM": result.corrected}, out.with_suffix(".png"), loops, title=str(logdir)
+        )
     if quiet:
         return
     from rich.console import Console

@@ -36,6 +36,7 @@ def test_slam_command_on_a_still_flight_keeps_the_trajectory(euroc_micro, tmp_pa
     loops = json.loads((tmp_path / "traj_slam.loops.json").read_text())
     assert loops["accepted"] == [] and loops["keyframes"] >= 1
     assert (tmp_path / "traj_slam.g2o").is_file() and (tmp_path / "traj_slam.keyframes.tum").is_file()
+    assert (tmp_path / "traj_slam.png").stat().st_size > 10_000
 
 
 def test_slam_command_names_a_bad_trajectory_file(euroc_micro, tmp_path):
