@@ -124,6 +124,10 @@ class LinkConfig(_Model):
     preflight_min_battery_pct: float = Field(90.0, ge=0, le=100)
     preflight_min_satellites: int = Field(6, ge=0)
     abort_mode: str = "RTL"  # the mode Ctrl-C switches to
+    # The vehicle stands on the plan's take-off point: fly the plan relative to the home the
+    # vehicle itself reports (moved by the offset between the two), so its GPS bias at take-off
+    # does not push the path towards the structure. Off: fly the plan's absolute coordinates.
+    relative_to_home: bool = True
     land_timeout_s: float = Field(300.0, gt=0)
 
 

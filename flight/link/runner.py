@@ -27,7 +27,7 @@ from flight.geo import geodetic_to_enu
 from flight.link.connection import VehicleLink
 from flight.link.display import FlightView, render
 from flight.link.errors import LinkError, PreflightError
-from flight.link.preflight import Check, geometry_checks, vehicle_checks, wait_ready
+from flight.link.preflight import HOME_TOLERANCE_M, Check, geometry_checks, vehicle_checks, wait_ready
 from flight.link.telemetry import TelemetryCsv, enu_position, record_from_state
 from flight.link.transfer import upload_verified
 from flight.mission.items import MissionItem, PlanBundle
@@ -167,6 +167,21 @@ class MissionRunner:
     def _say(self, text: str) -> None:
         self.console.print(text)
 
+    def _relative_to_home(self, bundle: PlanBundle) -> tuple[PlanBundle, np.ndarray]:
+        """The plan moved onto the vehicle's own home (LinkConfig.relative_to_home), and that
+        offset in the world frame (zero when not moved)."""
+        s = self.link.state
+        if not self.cfg.link.relative_to_home or s.home is None or self.structure is None:
+            return bundle, np.zeros(3)
+        anchor = self.structure.anchor
+        v = geodetic_to_enu(np.array([[s.home[0], s.home[1], bundle.home[2]]]), anchor)[0]
+        p = geodetic_to_enu(np.array([bundle.home]), anchor)[0]
+        offset = np.array([v[0] - p[0], v[1] - p[1], 0.0])
+        if np.linalg.norm(offset) > HOME_TOLERANCE_M:
+            return bundle, np.zeros(3)  # the preflight home check will refuse it
+        self._say(f"  flying relative to the vehicle's home ({np.linalg.norm(offset):.2f} m from the plan's)")
+        return bundle.shifted(s.home[0] - bundle.home[0], s.home[1] - bundle.home[1]), offset
+
     def _upload(self, bundle: PlanBundle) -> tuple[float, list[MissionItem]]:
         link = self.link
         t = 0.0
@@ -256,8 +271,9 @@ class MissionRunner:
         if bad:
             res.checks = [asdict(c) for c in checks]
             raise PreflightError([f"{c.name}: {c.detail}" for c in bad])
+        flown, offset_enu = self._relative_to_home(bundle)
         try:
-            res.upload_s, items = self._upload(bundle)
+            res.upload_s, items = self._upload(flown)
         except LinkError as exc:
             res.detail = str(exc)
             raise
@@ -279,7 +295,7 @@ class MissionRunner:
         except (KeyboardInterrupt, LinkError):
             self._disarm_if_on_ground()
             raise
-        self._watch(res, bundle, items, k, n_sorties)
+        self._watch(res, bundle, items, k, n_sorties, offset_enu)
         res.battery_end_pct = link.state.battery_pct
         return res
 
@@ -298,7 +314,15 @@ class MissionRunner:
         self.console.print(t)
 
     # ------------------------------------------------------------------ watch
-    def _watch(self, res: SortieResult, bundle: PlanBundle, items: list[MissionItem], k: int, n: int) -> None:
+    def _watch(
+        self,
+        res: SortieResult,
+        bundle: PlanBundle,
+        items: list[MissionItem],
+        k: int,
+        n: int,
+        offset_enu: np.ndarray,
+    ) -> None:
         link = self.link
         cfg = self.cfg
         anchor = self.structure.anchor if self.structure is not None else None
@@ -328,7 +352,11 @@ class MissionRunner:
                     view.link_age_s = link.heartbeat_age_s()
                     if 0 <= s.mission_current < len(items):
                         view.item_name = items[s.mission_current].name
-                    p = enu_position(s, anchor, home_z) if anchor is not None else np.full(3, np.nan)
+                    p = (
+                        enu_position(s, anchor, home_z) - offset_enu
+                        if anchor is not None
+                        else np.full(3, np.nan)
+                    )
                     if np.all(np.isfinite(p)):
                         if self.geometry is not None:
                             view.clearance_m = float(self.geometry.clearance(p[None])[0])

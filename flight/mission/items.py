@@ -142,6 +142,31 @@ class PlanBundle:
             for lat, lon, alt in self.rally_points
         ]
 
+    def shifted(self, dlat_deg: float, dlon_deg: float) -> PlanBundle:
+        """The same plan moved by a small latitude/longitude offset (positions, fence, rally points)."""
+        from dataclasses import replace
+
+        items = [
+            replace(it, x=it.x + dlat_deg, y=it.y + dlon_deg)
+            if it.frame in GLOBAL_FRAMES and not (it.x == 0.0 and it.y == 0.0)
+            else it
+            for it in self.items
+        ]
+        return replace(
+            self,
+            items=items,
+            home=(self.home[0] + dlat_deg, self.home[1] + dlon_deg, self.home[2]),
+            fence_polygons=[
+                FencePolygon([(a + dlat_deg, b + dlon_deg) for a, b in p.vertices], p.inclusion)
+                for p in self.fence_polygons
+            ],
+            fence_circles=[
+                FenceCircle((c.center[0] + dlat_deg, c.center[1] + dlon_deg), c.radius_m, c.inclusion)
+                for c in self.fence_circles
+            ],
+            rally_points=[(a + dlat_deg, b + dlon_deg, z) for a, b, z in self.rally_points],
+        )
+
     def home_item(self) -> MissionItem:
         """ArduPilot's mission item 0 (home, AMSL)."""
         lat, lon, alt = self.home

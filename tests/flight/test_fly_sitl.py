@@ -31,10 +31,11 @@ def _runner(link, plan_path, structure, cfg, log_dir=None, **kw):
 
 
 @pytest.mark.slow
-def test_plan_flies_to_completion_while_recording(small_config, sitl_factory, short_pier, tmp_path):
+def test_plan_flies_to_completion_while_recording(sitl_factory, short_pier, tmp_path):
+    """The project's default inspection (3 mm/px with the sim camera, 1.3 m standoff, 1 m clearance)."""
     log = tmp_path / "log"
     sitl = sitl_factory(log_dir=log)
-    cfg = small_config
+    cfg = FlightConfig()
     planned = plan_inspection(short_pier, sim_stereo_camera(), cfg)
     plan = planned.save(tmp_path / "mission.plan")[0]
     link = VehicleLink.connect(sitl.url, cfg.link)
@@ -53,6 +54,24 @@ def test_plan_flies_to_completion_while_recording(small_config, sitl_factory, sh
     assert ours["mission_seq"].max() == s.items_total - 1
     assert set(ours["mode"]) >= {"AUTO"}
     assert (log / "mission.plan").is_file() and (log / "flight_report.yaml").is_file()
+    # The true path (the simulator's ground truth) keeps the clearance up to the vehicle's own
+    # navigation error since take-off: the plan flies relative to home, so the GPS bias at take-off
+    # cancels, its drift over the flight (the sim's GPS: 0.4 m sigma, 60 s correlation) does not.
+    from flight.geo import geodetic_to_enu
+    from flight.planner.geometry import StructureGeometry
+
+    sim_tel = fl.table("telemetry")  # the recorder's: true x/y/z, the autopilot's estimate as lat/lon
+    flying = sim_tel["armed"] == 1
+    est = geodetic_to_enu(
+        np.column_stack([sim_tel["lat_deg"], sim_tel["lon_deg"], sim_tel["alt_amsl_m"]]), short_pier.anchor
+    )[flying, :2]
+    true_xy = np.column_stack([sim_tel["x_enu_m"], sim_tel["y_enu_m"]])[flying]
+    bias = est - true_xy
+    drift = float(np.max(np.linalg.norm(bias - bias[0], axis=1)))
+    truth = fl.groundtruth.trajectory.p_world_body
+    true_clearance = float(StructureGeometry(short_pier).clearance(truth).min())
+    tracking = 0.35  # what the SITL's controller adds (measured: p95 0.18 m, max 0.34 m)
+    assert true_clearance >= cfg.planner.min_clearance_m - drift - tracking, (true_clearance, drift)
 
 
 @pytest.mark.slow
