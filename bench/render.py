@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from pathlib import Path
 
 import numpy as np
 from rich.console import Console
@@ -62,6 +63,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--frames", type=int, default=30)
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--save", type=Path, help="write a PNG of views (image, depth, labels)")
     args = ap.parse_args()
     console = Console()
     with console.status("building the world"):
@@ -134,7 +136,37 @@ def main() -> None:
         f"goal {goal:.0f} pairs/s: {'met' if achieved >= goal else 'NOT met'} ({achieved:.2f} pairs/s); "
         f"the box baseline alone reaches {n / t_box:.1f} pairs/s on this machine now"
     )
+    if args.save is not None:
+        save_contact_sheet(renderer, [poses[0], poses[n // 2], poses[-1]], args.save)
+        console.print(f"views: {args.save}")
     renderer.close()
+
+
+def save_contact_sheet(renderer: StereoRenderer, poses: list[np.ndarray], path: Path) -> None:
+    """cam0 image, cam1 image, ground-truth depth and labels of a few poses, as one PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(len(poses), 4, figsize=(16, 2.6 * len(poses)), squeeze=False)
+    for row, T in zip(axes, poses, strict=True):
+        for _ in range(4):  # let the auto-exposure settle
+            views = renderer.render(T)
+        c0, c1 = views["cam0"], views["cam1"]
+        row[0].imshow(c0.image, cmap="gray", vmin=0, vmax=255)
+        row[1].imshow(c1.image, cmap="gray", vmin=0, vmax=255)
+        d = np.where(c0.depth_m > 0, c0.depth_m, np.nan)
+        im = row[2].imshow(d, cmap="viridis")
+        fig.colorbar(im, ax=row[2], fraction=0.03, label="depth m")
+        row[3].imshow(c0.labels, cmap="brg", vmin=0, vmax=2, interpolation="nearest")
+        for ax, title in zip(row, ("cam0", "cam1", "depth (cam0)", "labels: crack, spalling"), strict=True):
+            ax.set_title(title, fontsize=9)
+            ax.axis("off")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
 
 
 if __name__ == "__main__":

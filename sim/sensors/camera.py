@@ -39,6 +39,9 @@ class ExposureConfig(_Model):
         60000.0  # DN at gain 1 per (radiance x second); radiance of sunlit concrete ~0.5
     )
     adapt_rate: float = Field(0.5, gt=0.0, le=1.0)  # fraction of the log-exposure error corrected per frame
+    metering_centre: float = Field(0.5, gt=0.0, le=1.0)  # side of the centre window, share of the image
+    metering_centre_weight: float = Field(3.0, ge=0.0)  # centre window weight against the whole image
+    max_saturated_fraction: float = Field(0.03, ge=0.0, le=1.0)
     full_well_e: float = Field(6000.0, gt=0)  # electrons at 255 DN, gain 1
     read_noise_e: float = Field(5.0, ge=0)
     vignetting: float = Field(0.25, ge=0.0, le=1.0)  # light lost in the corners (cos^4-like falloff, scaled)

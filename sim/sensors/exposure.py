@@ -40,11 +40,24 @@ class SensorResponse:
         self.exposure_s = float(np.clip(t, lo, hi))
         self.gain = float(np.clip(t / self.exposure_s, *c.gain))
 
-    def update(self, mean_dn: float) -> None:
-        """Auto-exposure step after a frame with mean gray value `mean_dn`."""
+    def metered_dn(self, image: np.ndarray) -> tuple[float, float]:
+        """(centre-weighted mean gray value, fraction of saturated pixels) of an (H, W) image."""
+        h, w = image.shape
+        f = self.config.metering_centre
+        mh, mw = int(h * (1 - f) / 2), int(w * (1 - f) / 2)
+        centre = image[mh : h - mh, mw : w - mw]
+        wc = self.config.metering_centre_weight
+        mean = (wc * float(centre.mean()) + float(image.mean())) / (wc + 1.0)
+        return mean, float(np.count_nonzero(image >= 250)) / image.size
+
+    def update(self, mean_dn: float, saturated_fraction: float = 0.0) -> None:
+        """Auto-exposure step after a frame with metered gray value `mean_dn` (and this share of pixels
+        saturated: highlights on the inspected surface pull the exposure down)."""
         if not self.config.auto:
             return
         err = np.log(self.config.target_dn / max(mean_dn, 1.0))
+        if saturated_fraction > self.config.max_saturated_fraction:
+            err = min(err, -0.3)
         self._set_total(self.scale * float(np.exp(self.config.adapt_rate * np.clip(err, -1.5, 1.5))))
 
     def to_dn(self, radiance: np.ndarray, vignetting: np.ndarray) -> np.ndarray:

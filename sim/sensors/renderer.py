@@ -90,14 +90,15 @@ class StereoRenderer:
         self.response.prime(np.concatenate(rad))
         out = {}
         h, w = self.calibrations[cams[0]].height, self.calibrations[cams[0]].width
-        means = []
+        metered = []
         for i, name in enumerate(cams):
             img = self.response.to_dn(rad[i], self.vignetting[name])
-            means.append(float(img.mean()))
+            metered.append(self.response.metered_dn(img.reshape(h, w)))
             out[name] = RenderedView(
                 img.reshape(h, w), depth[i].reshape(h, w), labels[i].reshape(h, w), rad[i].reshape(h, w)
             )
-        self.response.update(float(np.mean(means)))
+        m = np.mean(np.asarray(metered), axis=0)
+        self.response.update(float(m[0]), float(m[1]))
         self.timings.sensor_s += time.perf_counter() - t1
         self.timings.frames += 1
         return out
