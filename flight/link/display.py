@@ -7,6 +7,7 @@ import math
 from dataclasses import dataclass
 
 from rich.console import Group
+from rich.markup import escape
 from rich.panel import Panel
 from rich.progress_bar import ProgressBar
 from rich.table import Table
@@ -33,6 +34,10 @@ def _f(v: float, fmt: str, unit: str) -> str:
     return "-" if not math.isfinite(v) else f"{v:{fmt}} {unit}"
 
 
+def _styled(text: str, style: str) -> str:
+    return f"[{style}]{text}[/]" if style else text
+
+
 def render(state: VehicleState, view: FlightView) -> Panel:
     seq = max(state.mission_current, 0)
     head = Table.grid(padding=(0, 2))
@@ -44,8 +49,8 @@ def render(state: VehicleState, view: FlightView) -> Panel:
     clear_style = "red" if math.isfinite(view.clearance_m) and view.clearance_m < 1.0 else ""
     head.add_row(
         "to structure",
-        f"[{clear_style}]{_f(view.clearance_m, '.2f', 'm')}[/] "
-        f"(closest so far {_f(view.min_clearance_m, '.2f', 'm')})",
+        _styled(_f(view.clearance_m, ".2f", "m"), clear_style)
+        + f" (closest so far {_f(view.min_clearance_m, '.2f', 'm')})",
     )
     head.add_row(
         "altitude / speed", f"{_f(view.altitude_m, '.1f', 'm')} / {_f(view.speed_m_s, '.1f', 'm/s')}"
@@ -53,15 +58,16 @@ def render(state: VehicleState, view: FlightView) -> Panel:
     batt_style = "red" if math.isfinite(state.battery_pct) and state.battery_pct < 30 else ""
     head.add_row(
         "battery",
-        f"[{batt_style}]{_f(state.battery_pct, '.0f', '%')}[/] {_f(state.battery_voltage_v, '.1f', 'V')}",
+        _styled(_f(state.battery_pct, ".0f", "%"), batt_style)
+        + f" {_f(state.battery_voltage_v, '.1f', 'V')}",
     )
     head.add_row("GPS", f"fix {state.gps_fix_type}, {state.satellites} satellites")
     link_style = "red" if view.link_age_s > 2.0 else ""
-    head.add_row("link", f"[{link_style}]last heartbeat {view.link_age_s:.1f} s ago[/]")
+    head.add_row("link", _styled(f"last heartbeat {view.link_age_s:.1f} s ago", link_style))
     head.add_row("elapsed", f"{view.elapsed_s:.0f} s")
     if state.statustext:
-        head.add_row("vehicle says", state.statustext[-1][2])
+        head.add_row("vehicle says", escape(state.statustext[-1][2]))
     if view.note:
-        head.add_row("note", f"[yellow]{view.note}[/]")
+        head.add_row("note", _styled(escape(view.note), "yellow"))
     bar = ProgressBar(total=max(view.items_total - 1, 1), completed=min(seq, max(view.items_total - 1, 1)))
     return Panel(Group(head, bar), title="bridgescan fly", subtitle="Ctrl-C: return to launch")

@@ -193,3 +193,21 @@ def test_telemetry_record_conventions(tmp_path, one_pier):
     assert lines[0] == TELEMETRY_HEADER and lines[1].startswith("123,")
     assert TelemetryCsv(tmp_path).path.parent.name == "telemetry_gcs"  # never writes into someone else's file
     render(VehicleState(), FlightView(1, 2, 10))  # no data yet: still draws
+
+
+def test_live_display_renders_every_state():
+    from rich.console import Console
+
+    from flight.link.connection import VehicleState
+    from flight.link.display import FlightView, render
+
+    console = Console(file=__import__("io").StringIO(), width=100)
+    s = VehicleState(mode="AUTO", armed=True, battery_pct=20.0, mission_current=3)
+    s.statustext.append((0.0, 4, "PreArm: [odd] text"))
+    for view in (
+        FlightView(1, 2, 10),
+        FlightView(1, 1, 10, clearance_m=0.8, link_age_s=5.0, note="LINK [LOST]"),
+    ):
+        console.print(render(s, view))
+    out = console.file.getvalue()
+    assert "3/9" in out and "PreArm: [odd] text" in out and "LINK [LOST]" in out
