@@ -58,6 +58,21 @@ class RecorderConfig(BaseModel):
     # when rendering is slower than real time; close() waits for the queued frames.
     async_render: bool = True
 
+    @classmethod
+    def from_yaml(cls, path: Path | str) -> RecorderConfig:
+        """A recorder configuration file (only the fields it changes); errors name the file."""
+        import yaml
+
+        path = Path(path)
+        try:
+            data = yaml.safe_load(path.read_text()) or {}
+            return cls.model_validate(data)
+        except (OSError, yaml.YAMLError, ValueError) as exc:
+            raise ValueError(f"{path}: invalid recorder configuration: {exc}") from exc
+
+    def to_yaml(self, path: Path | str) -> None:
+        Path(path).write_text(_yaml(self.model_dump(mode="json")))
+
 
 class FlightRecorder:
     """Records a simulated flight of `world` into `log_dir` (see the module docstring)."""

@@ -20,6 +20,7 @@ def simulate(
     sortie: Annotated[int | None, typer.Option(help="fly only this sortie of the plan (1-based)")] = None,
     speedup: Annotated[float, typer.Option(help="simulated seconds per wall second (physics pacing)")] = 1.0,
     images: Annotated[bool, typer.Option("--images/--no-images", help="render the stereo camera")] = True,
+    sensors: Annotated[Path | None, typer.Option(help="recorder YAML (sim.recording.RecorderConfig)")] = None,
 ) -> None:
     """Plan a default inspection, fly it in the SITL over MAVLink, and write the flight log."""
     from rich.console import Console
@@ -82,10 +83,15 @@ def simulate(
             "mavlink": sim_cfg.mavlink.model_copy(update={"port": 0}),
         }
     )
+    try:
+        rec_cfg = RecorderConfig.from_yaml(sensors) if sensors else RecorderConfig(seed=cfg.seed)
+    except ValueError as exc:
+        console.print(f"[red]error:[/] {exc}")
+        raise typer.Exit(2) from exc
     recorder = FlightRecorder(
         world,
         out,
-        RecorderConfig(seed=cfg.seed, record_images=images),
+        rec_cfg.model_copy(update={"record_images": images and rec_cfg.record_images}),
         mission_plan=Path(sorties[0][0]),
         meta={
             "sim_seed": sim_cfg.seed,

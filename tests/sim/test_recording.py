@@ -143,3 +143,12 @@ def test_records_the_sitl_vehicle(world, tmp_path):
     assert np.abs(np.median(log.imu.gyro_rad_s, axis=0)).max() < 1e-3
     tel = log.table("telemetry")
     assert len(tel["timestamp"]) == 20 and np.all(np.isfinite(tel["lat_deg"]))
+
+
+def test_recorder_config_yaml_round_trip(tmp_path):
+    cfg = RecorderConfig(seed=4, imu=ImuConfig(noise=False), telemetry_rate_hz=5.0)
+    cfg.to_yaml(tmp_path / "rec.yaml")
+    assert RecorderConfig.from_yaml(tmp_path / "rec.yaml") == cfg
+    (tmp_path / "bad.yaml").write_text("telemetry_rate_hz: -1\n")
+    with pytest.raises(ValueError, match=r"bad\.yaml"):
+        RecorderConfig.from_yaml(tmp_path / "bad.yaml")
