@@ -21,7 +21,7 @@ from vio.options import VioOptions
 from vio.pipeline import StereoVio, imu_noise_from
 from vio.propagator import ImuNoise
 from vio.result import VioResult, load_states
-from vio.runner import open_vio, run, run_iter
+from vio.runner import open_vio, run, run_dead_reckoning, run_iter
 from vio.warnings import VioWarning, VioWarnings
 
 __all__ = [
@@ -44,6 +44,7 @@ __all__ = [
     "open_vio",
     "relative_pose_covariance",
     "run",
+    "run_dead_reckoning",
     "run_iter",
     "static_drift",
 ]

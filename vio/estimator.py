@@ -245,14 +245,22 @@ class StereoMsckf:
 
     def _msckf_update(self, t_frame: int) -> UpdateStats:
         db, state = self.features, self.state
+        # While the velocity is uncertain (after a reset, or a start while moving) the clones drift
+        # apart quickly: use every track as soon as it spans enough clones, and let the chi-square
+        # gate (which knows P) judge instead of the reprojection test, until the velocity is known.
+        sigma_v = float(np.sqrt(np.max(np.diag(state.P)[VEL])))
+        recovering = sigma_v >= self.options.msckf.strict_velocity_sigma_m_s
         lost = db.lost_since(t_frame)
         use = list(lost)
-        if len(state.clones) > self.options.msckf.max_clones:
+        lost_set = set(lost)
+        if recovering:
+            n_min = self.options.msckf.min_observation_clones
+            use += [fid for fid, tr in db.tracks.items() if fid not in lost_set and len(tr) >= n_min]
+        elif len(state.clones) > self.options.msckf.max_clones:
             oldest = state.clones[0].t_ns
-            lost_set = set(lost)
             use += [fid for fid in db.seen_at(oldest) if fid not in lost_set]
         tracks = [db.tracks[fid] for fid in use]
-        stats = self.msckf.update(state, tracks) if tracks else UpdateStats()
+        stats = self.msckf.update(state, tracks, strict=not recovering) if tracks else UpdateStats()
         db.remove(use)
         return stats
 

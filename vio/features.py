@@ -19,7 +19,9 @@ class FrameFeatures:
     ids: np.ndarray  # (N,) int64, stable while a feature is tracked
     xy0: np.ndarray  # (N, 2) normalised cam0 coordinates
     xy1: np.ndarray  # (N, 2) normalised cam1 coordinates, NaN where no stereo match
-    disparity_px: float = float("nan")  # median image motion of tracked features since the last frame
+    # Median image motion of the tracked features since the last frame that the gyro-measured rotation
+    # does not explain (parallax); NaN without tracks.
+    disparity_px: float = float("nan")
     n_tracked: int = 0  # features carried over from the last frame
 
     def __post_init__(self) -> None:

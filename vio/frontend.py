@@ -135,7 +135,8 @@ class StereoTracker:
         # First guess of the right-image match: last frame's match moved like the left point.
         px1_guess = (prev.px1[idx] + (cur[idx] - prev.px0[idx])).astype(np.float32)
         tracks = _Tracks(prev.ids[idx], cur[idx].astype(np.float32), xy_cur, px1_guess, prev.length[idx] + 1)
-        motion = np.linalg.norm(cur[idx] - prev.px0[idx], axis=1)
+        # Parallax for the stillness test: the image motion the gyro's rotation does not explain.
+        motion = np.linalg.norm(cur[idx] - guess[idx], axis=1)
         disparity = float(np.median(motion)) if len(motion) else float("nan")
         n_tracked = len(tracks)
         tracks = tracks.select(tracks.length < o.max_track_length)

@@ -31,11 +31,12 @@ class HealthMonitor:
         if sigma_p > o.max_position_sigma_m:
             return f"position uncertainty {sigma_p:.1f} m exceeds {o.max_position_sigma_m} m"
         if stats is not None and stats.candidates > 0:
-            # Features that neither triangulate nor pass the gate: the state no longer explains the images.
-            if stats.used == 0:
+            # Features that reproject badly or fail the gate, and none that fits: the state no longer
+            # explains the images. (Features without parallax, as while still, do not count.)
+            if stats.used == 0 and stats.misfit > 0:
                 self._rejected_frames += 1
-                self._rejected_features += stats.candidates
-            else:
+                self._rejected_features += stats.misfit
+            elif stats.used > 0:
                 self._rejected_frames = self._rejected_features = 0
             if (
                 self._rejected_frames >= o.max_rejected_frames

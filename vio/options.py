@@ -111,6 +111,9 @@ class MsckfOptions(_Options):
     max_reprojection_px: float = Field(
         4.0, gt=0, description="features triangulated worse than this are dropped"
     )
+    strict_velocity_sigma_m_s: float = Field(
+        0.3, gt=0, description="above this velocity sigma, triangulations are not rejected for reprojection"
+    )
     max_condition_number: float = Field(1e7, gt=1, description="ill-conditioned triangulations are dropped")
 
 
@@ -156,7 +159,7 @@ class ZuptOptions(_Options):
     min_features: int = Field(10, ge=0, description="features needed to judge the disparity")
     velocity_sigma_m_s: float = Field(0.01, gt=0, description="noise of the v = 0 pseudo-measurement")
     imu_noise_inflation: float = Field(
-        10.0, gt=0, description="factor on the IMU noise of the still-IMU measurements (rotor vibration)"
+        2.0, gt=0, description="factor on the noise of the still-IMU measurements (already vibration-aware)"
     )
     chi2_quantile: float = Field(0.99, gt=0, lt=1, description="gate that decides whether the IMU agrees")
     max_velocity_m_s: float = Field(0.1, gt=0, description="estimated speed above which no ZUPT is tried")

@@ -120,3 +120,39 @@ def _copy_log_issues(log: FlightLog, warnings: VioWarnings) -> None:
     """The reader's issues (already logged by flightlog) become VIO warnings too."""
     for issue in log.issues:
         warnings.append(VioWarning(f"log_{issue.kind}", issue.t_ns, str(issue)))
+
+
+def run_dead_reckoning(log: FlightLog | Path | str, options: VioOptions | None = None) -> VioResult:
+    """IMU-only dead reckoning with the VIO's own initialisation and propagation (a baseline).
+
+    The filter gets featureless frames at the stereo timestamps: same static initialisation,
+    same RK4 propagation and covariance, no visual or zero-velocity update."""
+    from vio.features import FrameFeatures
+
+    log = log if isinstance(log, FlightLog) else FlightLog.open(log)
+    options = (options or VioOptions()).model_copy(deep=True)
+    options.zupt.enabled = False
+    vio = open_vio(log, options)
+    imu = log.imu
+    t_frames = np.array(
+        [
+            p.t_ns
+            for p in log.stereo_pairs(options.left_camera, options.right_camera, options.stereo_tolerance_ns)
+        ],
+        dtype=np.int64,
+    )
+    _copy_log_issues(log, vio.warnings)
+    estimates: list[VioEstimate] = []
+    k, n_imu = 0, len(imu)
+    empty = np.zeros((0, 2))
+    for t_frame in t_frames.tolist():
+        t0 = time.perf_counter()
+        while k < n_imu and imu.t_ns[k] <= t_frame + int(options.propagation.max_imu_gap_s * 1e9):
+            vio.feed_imu(int(imu.t_ns[k]), imu.gyro_rad_s[k], imu.accel_m_s2[k])
+            k += 1
+        est = vio.filter.feed_frame(FrameFeatures(t_frame, np.zeros(0, np.int64), empty, empty))
+        if est is not None:
+            est.timings_ms["total_ms"] = (time.perf_counter() - t0) * 1e3
+            estimates.append(est)
+    duration = float(t_frames[-1] - t_frames[0]) * 1e-9 if len(t_frames) > 1 else 0.0
+    return VioResult(estimates, vio.warnings, frames_in=len(t_frames), duration_s=duration)

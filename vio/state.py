@@ -170,12 +170,12 @@ class State:
         P_new[n:, :n] = PJt.T
         P_new[n:, n:] = J @ PJt
         self.P = P_new
-        clone = Clone(
+        clone = Clone(  # its first estimate is the IMU's (the propagated pose, before any update)
             t_ns,
             self.imu.R_world_imu.copy(),
             self.imu.p_imu_in_world.copy(),
-            self.imu.R_world_imu.copy(),
-            self.imu.p_imu_in_world.copy(),
+            self.imu_fej.R_world_imu.copy(),
+            self.imu_fej.p_imu_in_world.copy(),
             still,
         )
         self.clones.append(clone)

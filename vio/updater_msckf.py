@@ -29,12 +29,13 @@ from vio.triangulation import Views, triangulate
 class UpdateStats:
     candidates: int = 0
     triangulation_failed: int = 0
+    misfit: int = 0  # features the estimate cannot explain: poor reprojection or failed gate
     gated_out: int = 0
     used: int = 0
     rows: int = 0
 
     def merge(self, other: UpdateStats) -> None:
-        for k in ("candidates", "triangulation_failed", "gated_out", "used", "rows"):
+        for k in ("candidates", "triangulation_failed", "misfit", "gated_out", "used", "rows"):
             setattr(self, k, getattr(self, k) + getattr(other, k))
 
 
@@ -58,14 +59,17 @@ class MsckfUpdater:
             [options.pixel_sigma_px / rig.cam0.focal_px, options.pixel_sigma_px / rig.cam1.focal_px]
         )
 
-    def update(self, state: State, tracks: list[FeatureTrack]) -> UpdateStats:
-        """Use `tracks` (their observations at clone times) in one EKF update."""
+    def update(self, state: State, tracks: list[FeatureTrack], *, strict: bool = True) -> UpdateStats:
+        """Use `tracks` (their observations at clone times) in one EKF update.
+
+        `strict` False skips the reprojection test of the triangulation (the gate still applies)."""
         stats = UpdateStats(candidates=len(tracks))
         obs, tracks = self._collect(state, tracks)
         if obs is None:
             return stats
-        p_feat, valid = self._triangulate(state, obs)
+        p_feat, valid, misfit = self._triangulate(state, obs, strict)
         stats.triangulation_failed = int(np.sum(~valid))
+        stats.misfit = int(np.sum(misfit))
         if not np.any(valid):
             return stats
         keep_views = valid[obs.feat]
@@ -81,6 +85,7 @@ class MsckfUpdater:
         p_feat = p_feat[valid]
         blocks, passed = self._project_and_gate(state, obs, p_feat)
         stats.gated_out = int(len(p_feat) - passed)
+        stats.misfit += stats.gated_out
         stats.used = int(passed)
         if blocks:
             stats.rows = sum(len(r) for _, _, r in blocks)
@@ -128,7 +133,10 @@ class MsckfUpdater:
             p_wi = np.stack([c.p_imu_in_world for c in state.clones])
         return R_wi, p_wi, state.R_imu_cam0, state.p_cam0_in_imu
 
-    def _triangulate(self, state: State, obs: _Observations) -> tuple[np.ndarray, np.ndarray]:
+    def _triangulate(
+        self, state: State, obs: _Observations, strict: bool = True
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Feature positions, which are usable, and which reproject badly (the state does not fit)."""
         R_wi, p_wi, R_ic, p_ci = self._camera_poses(state, fej=False)
         R_10, t_10 = self.rig.R_cam1_cam0, self.rig.p_cam0_in_cam1
         R_wc0 = R_wi @ R_ic
@@ -153,10 +161,14 @@ class MsckfUpdater:
             iterations=o.triangulation_iterations,
             min_depth_m=o.min_depth_m,
             max_depth_m=o.max_depth_m,
-            max_whitened_rms=o.max_reprojection_px / o.pixel_sigma_px,
+            max_whitened_rms=o.max_reprojection_px / o.pixel_sigma_px if strict else np.inf,
             max_condition_number=o.max_condition_number,
         )
-        return res.p_feat_in_world, res.valid
+        return (
+            res.p_feat_in_world,
+            res.valid,
+            ~res.valid & ~(res.rms_error < o.max_reprojection_px / o.pixel_sigma_px),
+        )
 
     def measurement_jacobians(self, state: State, obs: _Observations, p_feat: np.ndarray):
         """Whitened residuals (V, 2) and Jacobians per view: clone pose (V, 2, 6), feature (V, 2, 3),

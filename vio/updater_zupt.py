@@ -5,10 +5,12 @@ its biases plus gravity, and the velocity must be zero:
 
     mean(gyro)  = b_g                         H_bg = I
     mean(accel) = b_a + R_world_imu^T g_up     H_ba = I,  H_theta = R^T [g_up]x
-    0           = v                           H_v = I
+    0           = R_world_imu^T v             H_v = R^T,  H_theta = R^T [v]x
 
 (g_up = (0, 0, g); the yaw direction g_up is in the null space of H_theta, so a ZUPT
-never makes yaw observable). A frame counts as still when the median feature motion is
+never makes yaw observable). The noise of the two IMU means is the larger of the
+sensor.yaml density over the interval and the samples' own spread (vibration), times
+`imu_noise_inflation`. A frame counts as still when the median feature motion is
 small, the estimated speed is low and the IMU rows of this measurement pass a chi-square
 test; only then is it applied.
 """
@@ -58,14 +60,23 @@ def still_measurement(
     var = np.zeros(rows)
     H[0:3, BG] = np.eye(3)
     r[0:3] = imu.gyro_rad_s.mean(axis=0) - s.gyro_bias_rad_s
-    var[0:3] = (noise.gyro_noise_density * imu_noise_inflation) ** 2 / duration_s
+    # Variance of a mean: the sensor.yaml density over the interval, or the samples' own spread
+    # when vibration makes it larger (rotors running while standing or hovering).
+    n = max(len(imu), 1)
+    spread_g = imu.gyro_rad_s.var(axis=0) / n if n > 1 else 0.0
+    spread_a = imu.accel_m_s2.var(axis=0) / n if n > 1 else 0.0
+    var[0:3] = np.maximum(noise.gyro_noise_density**2 / duration_s, spread_g) * imu_noise_inflation**2
     H[3:6, BA] = np.eye(3)
     H[3:6, TH] = s.R_world_imu.T @ skew(g_up)
     r[3:6] = imu.accel_m_s2.mean(axis=0) - (s.accel_bias_m_s2 + s.R_world_imu.T @ g_up)
-    var[3:6] = (noise.accel_noise_density * imu_noise_inflation) ** 2 / duration_s
+    var[3:6] = np.maximum(noise.accel_noise_density**2 / duration_s, spread_a) * imu_noise_inflation**2
     if velocity_sigma_m_s is not None:
-        H[6:9, VEL] = np.eye(3)
-        r[6:9] = -s.v_imu_in_world
+        # v = 0 in the IMU frame (R^T v): unlike v_world = 0 it is blind to a global yaw rotation,
+        # so a ZUPT while still creeping cannot make yaw observable (Jacobian at the first estimate).
+        v_fej = state.imu_fej.v_imu_in_world
+        H[6:9, VEL] = s.R_world_imu.T
+        H[6:9, TH] = s.R_world_imu.T @ skew(v_fej)
+        r[6:9] = -s.R_world_imu.T @ s.v_imu_in_world
         var[6:9] = velocity_sigma_m_s**2
     return StillMeasurement(H, r, var)
 

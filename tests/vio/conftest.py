@@ -71,3 +71,78 @@ def euroc_short(euroc_micro: Path, tmp_path_factory) -> Path:
 
 def rng(seed: int = 0) -> np.random.Generator:
     return np.random.default_rng(seed)
+
+
+class StillStart:
+    """Wraps sim's ScriptedTrajectory: still for `still_s`, then eases into the motion over `ramp_s`
+    by an exact time warp t -> tau(t) (so the IMU the recorder derives stays consistent)."""
+
+    def __init__(self, traj, still_s: float, ramp_s: float):
+        self.traj, self.still_s, self.ramp_s = traj, still_s, ramp_s
+
+    def _tau(self, t: float) -> tuple[float, float, float]:
+        x = (t - self.still_s) / self.ramp_s
+        if x <= 0:
+            return 0.0, 0.0, 0.0
+        if x >= 1:
+            return self.ramp_s * 0.5 + (t - self.still_s - self.ramp_s), 1.0, 0.0
+        return (
+            self.ramp_s * (x**6 - 3 * x**5 + 2.5 * x**4),
+            6 * x**5 - 15 * x**4 + 10 * x**3,
+            (30 * x**4 - 60 * x**3 + 30 * x**2) / self.ramp_s,
+        )
+
+    def snapshot(self, t_ns: int):
+        from dataclasses import replace
+
+        t0 = self.traj.t0_ns
+        tau, d1, d2 = self._tau((t_ns - t0) * 1e-9)
+        s = self.traj.snapshot(t0 + round(tau * 1e9))
+        v, g = s.vehicle, s.gimbal
+        veh = replace(
+            v,
+            v_world=v.v_world * d1,
+            a_world=v.a_world * d1**2 + v.v_world * d2,
+            omega_body=v.omega_body * d1,
+            alpha_body=v.alpha_body * d1**2 + v.omega_body * d2,
+        )
+        gim = replace(g, pitch_rate_rad_s=g.pitch_rate_rad_s * d1, yaw_rate_rad_s=g.yaw_rate_rad_s * d1)
+        return replace(s, t_ns=int(t_ns), vehicle=veh, gimbal=gim)
+
+    def run(self, listener, duration_s: float, step_s: float = 0.0025) -> None:
+        step_ns = round(step_s * 1e9)
+        for k in range(round(duration_s / step_s) + 1):
+            listener(self.snapshot(self.traj.t0_ns + k * step_ns))
+
+
+@pytest.fixture(scope="session")
+def sim_flight(tmp_path_factory) -> Path:
+    """A short simulated flight rendered by sim/ at half resolution (376x240): 1.5 s still, then
+    a 1.5 s ramp into a sweep in front of a pier face, 7 s in all."""
+    import re
+
+    from sim.recording import FlightRecorder, RecorderConfig
+    from sim.sensors.camera import PinholeRadtan, StereoConfig
+    from sim.sensors.trajectory import ScriptedTrajectory
+    from sim.world import BridgeWorld
+
+    world = BridgeWorld()
+    face = next(f for f in world.faces if re.fullmatch(r"pier\d+/-x", f.name))
+    traj = ScriptedTrajectory.facing(
+        face.to_world(np.array(face.size_u_m / 2), np.array(2.5)), face.normal, 2.0, 1.0
+    )
+    full = StereoConfig()
+
+    def half(c: PinholeRadtan) -> PinholeRadtan:
+        fu, fv, cu, cv = c.intrinsics
+        return PinholeRadtan(
+            intrinsics=(fu / 2, fv / 2, (cu + 0.5) / 2 - 0.5, (cv + 0.5) / 2 - 0.5), distortion=c.distortion
+        )
+
+    stereo = full.model_copy(
+        update={"resolution": (376, 240), "cam0": half(full.cam0), "cam1": half(full.cam1)}
+    )
+    root = tmp_path_factory.mktemp("sim_flight") / "log"
+    with FlightRecorder(world, root, RecorderConfig(seed=3, stereo=stereo, truth_cameras=())) as rec:
+        StillStart(traj, 1.5, 1.5).run(rec, 7.0)
+    return root

@@ -25,6 +25,7 @@ def _window(n_clones: int = 6, seed: int = 0):
     for k in range(n_clones):
         i = k * step
         state.imu.R_world_imu, state.imu.p_imu_in_world = tr.R_world_imu[i], tr.p_imu_in_world[i]
+        state.imu_fej = state.imu.copy()  # as after a propagation
         state.augment_clone(int(tr.t_ns[i]), np.zeros(3))
     # Tracks of the landmarks seen in all those frames (noise-free measurements).
     frames = [run.frames[k * step] for k in range(n_clones)]
@@ -67,7 +68,7 @@ def test_measurement_jacobians_match_finite_differences():
     run, state, tracks = _window(4)
     up = MsckfUpdater(MsckfOptions(), run.rig)
     obs, _ = up._collect(state, tracks[:5])
-    p_feat, valid = up._triangulate(state, obs)
+    p_feat, valid, _ = up._triangulate(state, obs)
     assert valid.all()
     r0, J_pose, J_f, J_ext = up.measurement_jacobians(state, obs, p_feat)
     eps = 1e-6
@@ -107,7 +108,7 @@ def test_fej_jacobians_annihilate_yaw_and_translation():
         c.p_imu_in_world = c.p_imu_in_world + rng.normal(0, 0.03, 3)
     up = MsckfUpdater(MsckfOptions(), run.rig)
     obs, _ = up._collect(state, tracks)
-    p_feat, _ = up._triangulate(state, obs)  # the null space holds at any feature position
+    p_feat, _, _ = up._triangulate(state, obs)  # the null space holds at any feature position
     _, J_pose, J_f, _ = up.measurement_jacobians(state, obs, p_feat)
     g = np.array([0.0, 0.0, 1.0])
     p_fej = np.stack([c.p_imu_in_world_fej for c in state.clones])[obs.clone]
