@@ -50,6 +50,7 @@ class VocabularyConfig(_Model):
     frame_step: int = 5  # use every n-th stereo frame of each log
     batch_size: int = 4096
     seed: int = 0
+    n_threads: int = 1
 
 
 class RecognitionConfig(_Model):

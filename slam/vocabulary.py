@@ -138,6 +138,7 @@ def train_vocabulary(
     detect: image -> (N, 32) uint8 descriptors. progress: called with the number of images done.
     """
     from sklearn.cluster import MiniBatchKMeans
+    from threadpoolctl import threadpool_limits
 
     cfg = cfg or VocabularyConfig()
     per_image: list[np.ndarray] = []
@@ -159,7 +160,8 @@ def train_vocabulary(
     km = MiniBatchKMeans(
         n_clusters=cfg.n_words, batch_size=cfg.batch_size, random_state=cfg.seed, n_init=1, max_iter=50
     )
-    km.fit(bits)
+    with threadpool_limits(limits=cfg.n_threads):  # OpenMP oversubscription slows k-means 10x here
+        km.fit(bits)
     words = np.packbits(km.cluster_centers_ >= 0.5, axis=1)
     words = np.unique(words, axis=0)  # majority votes of near-identical clusters may coincide
     vocab = Vocabulary(
