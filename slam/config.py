@@ -101,6 +101,9 @@ class DriftConfig(_Model):
     sigma_rotation_per_sqrt_s: float = 0.0005
     sigma_translation_floor_m: float = 0.002
     sigma_rotation_floor_rad: float = 0.0005
+    # odometry across a VIO reset (its world frame jumped): practically unknown
+    reset_sigma_translation_m: float = 100.0
+    reset_sigma_rotation_rad: float = 3.0
 
 
 class BackendConfig(_Model):

@@ -22,15 +22,17 @@ from slam.vocabulary import Vocabulary
 _MATCH_TOLERANCE_NS = 1_000_000
 
 
-def load_vio_states(path: Path | str, traj: Trajectory) -> tuple[np.ndarray, np.ndarray] | None:
-    """Per-pose relative motion T_prev_cur (N, 4, 4) and covariance cov_rel (N, 6, 6) from the
-    VIO's side file (vio/result.py: `<stem>.vio.npz`), aligned with `traj`; None if absent."""
+def load_vio_states(path: Path | str, traj: Trajectory) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """Per-pose relative motion T_prev_cur (N, 4, 4), its covariance cov_rel (N, 6, 6) and the
+    reset flags (N,) from the VIO's side file (vio/result.py: `<stem>.vio.npz`), aligned with
+    `traj`; None if absent. NaN rows (first frame, resets) mean no relative motion."""
     path = Path(path)
     if not path.is_file():
         return None
     try:
         with np.load(path, allow_pickle=False) as data:
             t_ns, T, cov = data["t_ns"], data["T_prev_cur"], data["cov_rel"]
+            reset = data["reset"].astype(bool) if "reset" in data.files else np.zeros(len(t_ns), bool)
     except (OSError, ValueError, KeyError) as exc:
         raise LogError(path, f"not a VIO state file with t_ns, T_prev_cur and cov_rel ({exc})") from exc
     if T.shape[1:] != (4, 4) or cov.shape[1:] != (6, 6) or len(T) != len(t_ns) or len(cov) != len(t_ns):
@@ -39,7 +41,7 @@ def load_vio_states(path: Path | str, traj: Trajectory) -> tuple[np.ndarray, np.
     idx = np.clip(idx, 0, len(t_ns) - 1)
     if not np.array_equal(t_ns[idx], traj.t_ns):
         raise LogError(path, "VIO state times do not match the trajectory's")
-    return T[idx], cov[idx]
+    return T[idx], cov[idx], reset[idx]
 
 
 def stereo_rig(log: FlightLog) -> StereoRig:
@@ -53,7 +55,7 @@ def run_log(
     log: FlightLog | Path | str,
     vio: Trajectory,
     *,
-    vio_states: tuple[np.ndarray, np.ndarray] | None = None,
+    vio_states: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
     vocabulary: Vocabulary | None = None,
     cfg: SlamConfig | None = None,
     on_frame: Callable[[int, int], None] | None = None,
@@ -86,9 +88,10 @@ def run_log(
             log.issues.add("unreadable_image", exc.path, "image unreadable; frame skipped by slam", int(t))
             continue
         T_prev_cur = cov_rel = None
+        reset = False
         if vio_states is not None:
-            T_prev_cur, cov_rel = vio_states[0][n], vio_states[1][n]
-        slam.process(int(t), left, right, T_all[n], T_prev_cur, cov_rel)
+            T_prev_cur, cov_rel, reset = vio_states[0][n], vio_states[1][n], bool(vio_states[2][n])
+        slam.process(int(t), left, right, T_all[n], T_prev_cur, cov_rel, reset)
     return slam.result(vio), slam
 
 
@@ -167,8 +170,9 @@ def live_iter(
 ):
     """Live mode: correct a stream of VIO estimates as they arrive.
 
-    estimates: iterable of objects with `t_ns`, `T_world_imu` (4x4), `T_prev_cur` and `cov_rel`
-    (vio.VioEstimate, e.g. from `vio.run_iter(log)`). Yields (t_ns, T_world_body corrected 4x4).
+    estimates: iterable of objects with `t_ns`, `T_world_imu` (4x4), `T_prev_cur`, `cov_rel` and
+    optionally `reset` (vio.VioEstimate, e.g. from `vio.run_iter(log)`).
+    Yields (t_ns, corrected T_world_body 4x4).
     Pass `slam` to keep the system for its result afterwards.
     """
     log = log if isinstance(log, FlightLog) else FlightLog.open(log)
@@ -188,5 +192,6 @@ def live_iter(
             )
             yield int(est.t_ns), slam.live.correct(gtsam.Pose3(T)).matrix()
             continue
-        corrected = slam.process(int(est.t_ns), left, right, T, est.T_prev_cur, est.cov_rel)
+        reset = bool(getattr(est, "reset", False))
+        corrected = slam.process(int(est.t_ns), left, right, T, est.T_prev_cur, est.cov_rel, reset)
         yield int(est.t_ns), corrected.matrix()

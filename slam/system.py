@@ -22,7 +22,7 @@ from slam.confirmation import LoopConfirmer
 from slam.correction import LiveCorrector, correct_trajectory, keyframe_corrections
 from slam.database import KeyframeDatabase
 from slam.features import FrameFeatures, StereoFeatureExtractor, StereoRig
-from slam.keyframes import KeyframeSelector
+from slam.keyframes import KeyframeDecision, KeyframeSelector
 from slam.poses import compose_cov, mahalanobis2, pose_error, trajectory_from_poses
 from slam.verification import LoopMeasurement, PnpVerifier
 from slam.vocabulary import BowVector, Vocabulary
@@ -97,6 +97,7 @@ class LoopClosingSlam:
         self._T_body_cam = gtsam.Pose3(rig.T_body_cam0)
         self._acc_T = gtsam.Pose3()  # VIO motion since the last key frame
         self._acc_cov: np.ndarray | None = np.zeros((6, 6))
+        self._reset_pending = False
 
     # ------------------------------------------------------------------ live
     def process(
@@ -107,15 +108,22 @@ class LoopClosingSlam:
         T_world_body_vio: np.ndarray | gtsam.Pose3,
         T_prev_cur: np.ndarray | None = None,
         cov_rel: np.ndarray | None = None,
+        reset: bool = False,
     ) -> gtsam.Pose3:
         """One stereo frame with its VIO pose; returns the drift-corrected pose.
 
         T_prev_cur, cov_rel: the VIO's relative motion since its previous estimate and its
         covariance (gtsam convention); without them the drift model gives the odometry noise.
+        reset: the VIO re-initialised at this frame (its world frame jumped): the frame becomes
+        a key frame whose odometry from the previous one is left almost free (DriftConfig.reset_*).
         """
         P = T_world_body_vio if isinstance(T_world_body_vio, gtsam.Pose3) else gtsam.Pose3(T_world_body_vio)
         self._accumulate(T_prev_cur, cov_rel)
+        if reset and self.keyframes:
+            self._reset_pending = True
         decision = self.selector.motion_decision(int(t_ns), P)
+        if self._reset_pending:
+            decision = KeyframeDecision(True, "reset")
         left_orb = None
         if decision is None:
             t0 = time.perf_counter()
@@ -149,6 +157,10 @@ class LoopClosingSlam:
         self.timings.features_ms.append((time.perf_counter() - t0) * 1e3)
         self.selector.accept(t_ns, P, feats.keypoints_px, feats.descriptors)
         cov_step = self._acc_cov if self.keyframes and self._acc_cov is not None else None
+        if self._reset_pending:
+            d = self.cfg.drift
+            cov_step = np.diag([d.reset_sigma_rotation_rad**2] * 3 + [d.reset_sigma_translation_m**2] * 3)
+            self._reset_pending = False
         self._acc_T, self._acc_cov = gtsam.Pose3(), np.zeros((6, 6))
         k = self.graph.add_keyframe(t_ns, P, cov_step)
         kf = Keyframe(k, t_ns, reason, feats, bow)

@@ -55,3 +55,22 @@ def test_frames_without_vio_covariance_fall_back_to_the_drift_model(euroc_micro)
         assert np.allclose(out.matrix(), P.matrix())  # no loop: the VIO pose comes back
     _, cov = slam.graph.chain.relative(0, 1)
     assert np.all(np.isfinite(cov)) and cov[3, 3] > 1e-4
+
+
+def test_a_vio_reset_leaves_the_odometry_across_it_free(euroc_micro):
+    log = FlightLog.open(euroc_micro)
+    pairs = log.stereo_pairs()[:10]
+    slam = LoopClosingSlam(stereo_rig(log), Vocabulary.default())
+    P = gtsam.Pose3()
+    for k, pair in enumerate(pairs):
+        P = P.compose(gtsam.Pose3(gtsam.Rot3(), np.array([0.1, 0.0, 0.0])))
+        if k == 5:
+            P = gtsam.Pose3(gtsam.Rot3.Yaw(1.0), np.array([30.0, -4.0, 1.0]))  # the VIO's world jumped
+        slam.process(pair.t_ns, read_gray(pair.left), read_gray(pair.right), P, reset=(k == 5))
+    reasons = [kf.reason for kf in slam.keyframes]
+    assert "reset" in reasons
+    k = reasons.index("reset")
+    _, cov = slam.graph.chain.relative(k - 1, k)
+    assert cov[3, 3] > 100.0 and cov[0, 0] > 1.0
+    _, cov_next = slam.graph.chain.relative(0, k - 1)
+    assert cov_next[3, 3] < 0.1
