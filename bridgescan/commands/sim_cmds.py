@@ -48,6 +48,7 @@ def simulate(
 
     from flight import FlightConfig, PlanningError, plan_inspection, sim_stereo_camera, structure_from_dict
     from flight.link import MissionRunner, VehicleLink, load_sorties
+    from flight.link.errors import LinkError
 
     plan_dir = out / "plan"
     with console.status("planning the inspection"):
@@ -61,7 +62,11 @@ def simulate(
         plan.save(plan_dir / "mission.plan")
     for w in plan.warnings:
         console.print(f"[yellow]planner:[/] {w}")
-    sorties = load_sorties(plan_dir / "mission.plan", only=sortie)
+    try:
+        sorties = load_sorties(plan_dir / "mission.plan", only=sortie)
+    except LinkError as exc:
+        console.print(f"[red]error:[/] {exc}")
+        raise typer.Exit(2) from exc
     console.print(
         f"plan: {len(plan.sorties)} sortie(s), {plan.time_s / 60:.1f} min in all; flying "
         f"{'sortie ' + str(sortie) if sortie else 'all'}"

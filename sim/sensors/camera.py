@@ -107,7 +107,7 @@ class CameraRays:
         d = np.concatenate([xy, np.ones((len(xy), 1))], axis=1)
         d /= np.linalg.norm(d, axis=1, keepdims=True)
         self.dirs_cam = d  # (H*W, 3) float64
-        self.dirs_xyz = tuple(np.ascontiguousarray(d[:, i], dtype=np.float32) for i in range(3))
+        self.dirs_cam32 = np.ascontiguousarray(d, dtype=np.float32).reshape(-1, 1, 3)  # for cv2.transform
         # Angular size of a pixel: the angle to the neighbouring pixel's ray.
         grid = d.reshape(h, w, 3)
         dx = np.linalg.norm(np.diff(grid, axis=1), axis=2)

@@ -12,6 +12,7 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -108,19 +109,18 @@ class StereoRenderer:
         t0 = time.perf_counter()
         n = [len(self.rays[c].z) for c in cams]
         rays = np.empty((sum(n), 6), dtype=np.float32)
-        spans, dirs, origins = [], [], []
+        spans, dirs = [], []
         a = 0
         for name, k in zip(cams, n, strict=True):
             T = np.asarray(T_world_head) @ self.calibrations[name].T_body_cam
-            R = T[:3, :3].astype(np.float32)
-            cx, cy, cz = self.rays[name].dirs_xyz
-            d = [cx * R[i, 0] + cy * R[i, 1] + cz * R[i, 2] for i in range(3)]
-            for i in range(3):
-                rays[a : a + k, i] = T[i, 3]
-                rays[a : a + k, 3 + i] = d[i]
+            # One affine map per camera writes origin and world direction of every ray: (6 x 4) [0 o; R 0].
+            M = np.zeros((6, 4), dtype=np.float32)
+            M[:3, 3] = T[:3, 3]
+            M[3:, :3] = T[:3, :3]
+            block = rays[a : a + k]
+            cv2.transform(self.rays[name].dirs_cam32, M, dst=block.reshape(-1, 1, 6))
             spans.append((a, a + k))
-            dirs.append(d)
-            origins.append(T[:3, 3])
+            dirs.append((block[:, 3], block[:, 4], block[:, 5]))
             a += k
         hits = self.world.cast_rays_full(rays)
         t_hit, prim, bary, normals = hits["t_hit"], hits["triangle"], hits["barycentric"], hits["normal"]
