@@ -74,6 +74,6 @@ class StereoConfig(BaseModel):
 
     def for_min_depth(self, min_depth_m: float, f_px: float, baseline_m: float) -> StereoConfig:
         """A copy whose disparity range reaches down to `min_depth_m`."""
-        need = f_px * baseline_m / min_depth_m - self.sgbm.min_disparity_px
+        need = f_px * baseline_m / min_depth_m - self.sgbm.min_disparity_px + 1  # SGBM reaches min + num - 1
         num = max(16, math.ceil(need / 16.0) * 16)
         return self.model_copy(update={"sgbm": self.sgbm.model_copy(update={"num_disparities_px": num})})
