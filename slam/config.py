@@ -101,9 +101,12 @@ class DriftConfig(_Model):
     sigma_rotation_per_sqrt_s: float = 0.0005
     sigma_translation_floor_m: float = 0.002
     sigma_rotation_floor_rad: float = 0.0005
-    # odometry across a VIO reset (its world frame jumped): practically unknown
-    reset_sigma_translation_m: float = 100.0
-    reset_sigma_rotation_rad: float = 3.0
+    # odometry across a VIO reset (the filter re-initialised; vio/ keeps the pose continuous)
+    reset_sigma_translation_m: float = 0.5
+    reset_sigma_rotation_rad: float = 0.2
+    # MSCKF covariances are optimistic (filter inconsistency, increments chained as independent):
+    # add the drift model to the VIO's own covariance rather than trusting it alone
+    add_model_to_vio_covariance: bool = True
 
 
 class BackendConfig(_Model):
@@ -120,8 +123,8 @@ class BackendConfig(_Model):
     gnc_min_new_loops: int = (
         10  # GNC re-solves the whole graph once this many new loops wait (and at the end)
     )
-    prior_sigma_rotation_rad: float = 1e-6
-    prior_sigma_translation_m: float = 1e-6
+    prior_sigma_rotation_rad: float = 1e-4  # fixes the gauge; much tighter makes iSAM2 ill-conditioned
+    prior_sigma_translation_m: float = 1e-4
     isam2_relinearize_threshold: float = 0.01
     isam2_relinearize_skip: int = 1
     isam2_extra_iterations: int = 2  # extra iSAM2 updates after a loop to converge

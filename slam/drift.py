@@ -46,7 +46,8 @@ class OdometryChain:
     def append(self, t_ns: int, T_world_body: gtsam.Pose3, cov_step: np.ndarray | None = None) -> np.ndarray:
         """Add key frame k; returns the covariance of the step from k-1 (the odometry factor's).
 
-        cov_step: covariance of P_{k-1}^-1 P_k if the VIO provides it; else the drift model's.
+        cov_step: covariance of P_{k-1}^-1 P_k if the VIO provides it (the drift model's is added
+        to it with `add_model_to_vio_covariance`); else the drift model's.
         """
         if not self.poses:
             self.poses.append(T_world_body)
@@ -55,8 +56,11 @@ class OdometryChain:
             return self._floor.copy()
         prev = self.poses[-1]
         step = prev.between(T_world_body)
+        modelled = modelled_step_covariance(step, (int(t_ns) - self.t_ns[-1]) * 1e-9, self.cfg)
         if cov_step is None:
-            cov_step = modelled_step_covariance(step, (int(t_ns) - self.t_ns[-1]) * 1e-9, self.cfg)
+            cov_step = modelled
+        elif self.cfg.add_model_to_vio_covariance:
+            cov_step = np.asarray(cov_step, dtype=np.float64) + modelled
         cov_step = nearest_psd(np.asarray(cov_step, dtype=np.float64)) + self._floor * 1e-6
         self._cum_cov.append(compose_cov(prev, self._cum_cov[-1], step, cov_step))
         self.poses.append(T_world_body)

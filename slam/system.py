@@ -114,8 +114,8 @@ class LoopClosingSlam:
 
         T_prev_cur, cov_rel: the VIO's relative motion since its previous estimate and its
         covariance (gtsam convention); without them the drift model gives the odometry noise.
-        reset: the VIO re-initialised at this frame (its world frame jumped): the frame becomes
-        a key frame whose odometry from the previous one is left almost free (DriftConfig.reset_*).
+        reset: the VIO re-initialised at this frame: the frame becomes a key frame whose
+        odometry from the previous one gets the loose DriftConfig.reset_* sigmas.
         """
         P = T_world_body_vio if isinstance(T_world_body_vio, gtsam.Pose3) else gtsam.Pose3(T_world_body_vio)
         self._accumulate(T_prev_cur, cov_rel)

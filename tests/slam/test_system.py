@@ -6,14 +6,16 @@ import gtsam
 import numpy as np
 
 from flightlog import FlightLog, read_gray
-from slam import LoopClosingSlam, Vocabulary, stereo_rig
+from slam import LoopClosingSlam, SlamConfig, Vocabulary, stereo_rig
 from slam.poses import compose_cov
 
 
 def test_vio_relative_covariances_are_chained_between_key_frames(euroc_micro):
     log = FlightLog.open(euroc_micro)
     pairs = log.stereo_pairs()[:12]
-    slam = LoopClosingSlam(stereo_rig(log), Vocabulary.default())
+    cfg = SlamConfig()
+    cfg.drift.add_model_to_vio_covariance = False
+    slam = LoopClosingSlam(stereo_rig(log), Vocabulary.default(), cfg)
     step = gtsam.Pose3(gtsam.Rot3.Yaw(0.01), np.array([0.2, 0.0, 0.0]))  # 0.2 m a frame
     cov_rel = np.diag([1e-6, 1e-6, 4e-6, 1e-4, 1e-4, 2e-4])
     P = gtsam.Pose3()
@@ -57,7 +59,7 @@ def test_frames_without_vio_covariance_fall_back_to_the_drift_model(euroc_micro)
     assert np.all(np.isfinite(cov)) and cov[3, 3] > 1e-4
 
 
-def test_a_vio_reset_leaves_the_odometry_across_it_free(euroc_micro):
+def test_a_vio_reset_loosens_the_odometry_across_it(euroc_micro):
     log = FlightLog.open(euroc_micro)
     pairs = log.stereo_pairs()[:10]
     slam = LoopClosingSlam(stereo_rig(log), Vocabulary.default())
@@ -65,12 +67,14 @@ def test_a_vio_reset_leaves_the_odometry_across_it_free(euroc_micro):
     for k, pair in enumerate(pairs):
         P = P.compose(gtsam.Pose3(gtsam.Rot3(), np.array([0.1, 0.0, 0.0])))
         if k == 5:
-            P = gtsam.Pose3(gtsam.Rot3.Yaw(1.0), np.array([30.0, -4.0, 1.0]))  # the VIO's world jumped
+            P = P.compose(
+                gtsam.Pose3(gtsam.Rot3.Yaw(0.05), np.array([0.2, -0.1, 0.0]))
+            )  # a jump at the reset
         slam.process(pair.t_ns, read_gray(pair.left), read_gray(pair.right), P, reset=(k == 5))
     reasons = [kf.reason for kf in slam.keyframes]
     assert "reset" in reasons
     k = reasons.index("reset")
     _, cov = slam.graph.chain.relative(k - 1, k)
-    assert cov[3, 3] > 100.0 and cov[0, 0] > 1.0
+    assert cov[3, 3] >= 0.25 and cov[0, 0] >= 0.04
     _, cov_next = slam.graph.chain.relative(0, k - 1)
     assert cov_next[3, 3] < 0.1
