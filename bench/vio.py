@@ -171,7 +171,10 @@ def print_table(rows: list[dict]) -> None:
     from rich.console import Console
     from rich.table import Table
 
-    t = Table(title="vio benchmark (one core; ratios against the baselines of the same run)")
+    t = Table(
+        title="vio benchmark: one thread; ms per frame (io, front end, propagation, update, wall total, CPU "
+        "total); real-time factor from wall and from CPU time"
+    )
     for c in (
         "log",
         "variant",
@@ -184,8 +187,10 @@ def print_table(rows: list[dict]) -> None:
         "front",
         "prop",
         "update",
-        "total ms",
-        "RT x",
+        "wall ms",
+        "cpu ms",
+        "RT wall",
+        "RT cpu",
     ):
         t.add_column(c, justify="right" if c not in ("log", "variant") else "left")
     for r in rows:
@@ -209,7 +214,9 @@ def print_table(rows: list[dict]) -> None:
             f("propagation_ms", "{:.1f}"),
             f("update_ms", "{:.1f}"),
             f("total_ms", "{:.1f}"),
+            f("cpu_ms", "{:.1f}"),
             f("realtime_factor", "{:.2f}"),
+            f("realtime_factor_cpu", "{:.2f}"),
         )
     Console(width=200).print(t)
 
@@ -299,11 +306,12 @@ def main(argv: list[str] | None = None) -> int:
     vio_rows = [r for r in rows if r["variant"] == "vio"]
     base = {r["log"]: r for r in rows if r["variant"] == "IMU only"}
     for r in vio_rows:
-        ratio = r["total_ms"] / max(base[r["log"]]["total_ms"], 1e-9) if r["log"] in base else float("nan")
+        ratio = r["cpu_ms"] / max(base[r["log"]]["cpu_ms"], 1e-9) if r["log"] in base else float("nan")
         print(
-            f"{r['log']}: real-time factor {r['realtime_factor']:.2f} (goal >= 1.5); "
-            f"{ratio:.1f}x the per-frame time of IMU-only dead reckoning; "
-            f"ATE {r.get('ape_rmse_pct', float('nan')):.2f} % of {r.get('distance_m', 0):.1f} m (goal <= 1 %)"
+            f"{r['log']}: real-time factor {r['realtime_factor_cpu']:.2f} on CPU time, "
+            f"{r['realtime_factor']:.2f} on wall time (goal >= 1.5); {ratio:.1f}x the CPU time per frame of "
+            f"IMU-only dead reckoning; ATE {r.get('ape_rmse_pct', float('nan')):.2f} % of "
+            f"{r.get('distance_m', 0):.1f} m (goal <= 1 %)"
         )
     print(f"report: {args.out / 'vio_bench.json'}, plot: {args.out / 'vio_bench.png'}")
     return 0

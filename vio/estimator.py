@@ -120,6 +120,8 @@ class StereoMsckf:
 
         t0 = time.perf_counter()
         reset_now = self._propagate_to(t_imu, t_frame)
+        if self.state is None:
+            return None  # nothing left to go on: initialise again
         interval = self.imu_buffer.samples_covering(self._prev_imu_t, t_imu)
         self._prev_imu_t = t_imu
         omega_world = self.state.imu.R_world_imu @ (interval.gyro_rad_s[-1] - self.state.imu.gyro_bias_rad_s)
@@ -142,6 +144,8 @@ class StereoMsckf:
         if reason is not None:
             self._reset(t_frame, f"filter diverged ({reason}); reset")
             reset_now = True
+            if self.state is None:
+                return None
         est = self._estimate(t_frame, frame, stats, still, reset_now or self._pending_reset, timings)
         self._pending_reset = False
         # While still, keep one clone per still_keyframe_interval_s: the others add nothing new.

@@ -147,8 +147,8 @@ class StereoTracker:
         o = self.options
         h, w = left.shape[:2]
         room = o.max_features - len(tracks)
-        if room <= 0:
-            return tracks
+        if room < max(1, int(o.detect_min_room * o.max_features)):
+            return tracks  # not worth a detection pass yet
         mask = np.zeros((h, w), np.uint8)
         b = o.border_px
         mask[b : h - b, b : w - b] = 255
@@ -191,8 +191,8 @@ class StereoTracker:
             kps = self._fast.detect(img, mask)
             if not kps:
                 return np.zeros((0, 2)), np.zeros(0)
-            pts = np.array([k.pt for k in kps], dtype=np.float64)
-            score = np.array([k.response for k in kps], dtype=np.float64)
+            pts = cv2.KeyPoint_convert(kps).astype(np.float64)
+            score = np.fromiter((k.response for k in kps), dtype=np.float64, count=len(kps))
             return pts, score
         c = cv2.goodFeaturesToTrack(img, o.max_features * 3, o.gftt_quality, o.min_distance_px, mask=mask)
         if c is None:

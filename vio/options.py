@@ -22,6 +22,9 @@ class FrontEndOptions(_Options):
     """Stereo KLT front end (corners with grid bucketing, KLT, stereo matching, RANSAC)."""
 
     max_features: int = Field(180, gt=0, description="features kept per frame over the whole image")
+    detect_min_room: float = Field(
+        0.1, ge=0, lt=1, description="detect new corners once this fraction of max_features is missing"
+    )
     grid_rows: int = Field(4, gt=0)
     grid_cols: int = Field(5, gt=0)
     detector: Literal["fast", "gftt"] = "fast"

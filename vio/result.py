@@ -24,7 +24,7 @@ from flightlog import Trajectory, write_tum
 from vio.estimate import VioEstimate
 from vio.warnings import VioWarnings
 
-TIMING_NAMES = ("io_ms", "frontend_ms", "propagation_ms", "update_ms", "total_ms")
+TIMING_NAMES = ("io_ms", "frontend_ms", "propagation_ms", "update_ms", "total_ms", "cpu_ms")
 
 
 @dataclass
@@ -52,11 +52,14 @@ class VioResult:
         return {k: np.array([e.timings_ms.get(k, 0.0) for e in self.estimates]) for k in names}
 
     def timing_summary(self) -> dict[str, float]:
-        """Mean ms per frame of each part, and the real-time factor (data time / processing time)."""
+        """Mean ms per frame of each part and the real-time factor (data time / processing time),
+        from wall-clock time and from this process's CPU time (`realtime_factor_cpu`: what one
+        core would achieve when the machine is shared)."""
         t = self.timings()
         out = {k: float(np.mean(v)) if len(v) else 0.0 for k, v in t.items()}
-        total_s = float(np.sum(t["total_ms"])) * 1e-3 if len(t["total_ms"]) else 0.0
-        out["realtime_factor"] = self.duration_s / total_s if total_s > 0 else float("nan")
+        for key, name in (("total_ms", "realtime_factor"), ("cpu_ms", "realtime_factor_cpu")):
+            spent_s = float(np.sum(t[key])) * 1e-3 if len(t[key]) else 0.0
+            out[name] = self.duration_s / spent_s if spent_s > 0 else float("nan")
         return out
 
     def write(self, path: Path | str) -> dict[str, Path]:

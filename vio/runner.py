@@ -59,7 +59,7 @@ def run_iter(
     for i, pair in enumerate(pairs):
         if on_frame is not None:
             on_frame(i, len(pairs))
-        t_start = time.perf_counter()
+        t_start, cpu_start = time.perf_counter(), time.process_time()
         t_feed = pair.t_ns + lead_ns
         while k < n_imu and imu.t_ns[k] <= t_feed:
             vio.feed_imu(int(imu.t_ns[k]), imu.gyro_rad_s[k], imu.accel_m_s2[k])
@@ -79,6 +79,7 @@ def run_iter(
             continue
         est.timings_ms["io_ms"] = io_ms
         est.timings_ms["total_ms"] = (time.perf_counter() - t_start) * 1e3  # IMU feed, read, track, filter
+        est.timings_ms["cpu_ms"] = (time.process_time() - cpu_start) * 1e3  # the same in CPU time
         yield est
 
 
@@ -146,13 +147,14 @@ def run_dead_reckoning(log: FlightLog | Path | str, options: VioOptions | None =
     k, n_imu = 0, len(imu)
     empty = np.zeros((0, 2))
     for t_frame in t_frames.tolist():
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         while k < n_imu and imu.t_ns[k] <= t_frame + int(options.propagation.max_imu_gap_s * 1e9):
             vio.feed_imu(int(imu.t_ns[k]), imu.gyro_rad_s[k], imu.accel_m_s2[k])
             k += 1
         est = vio.filter.feed_frame(FrameFeatures(t_frame, np.zeros(0, np.int64), empty, empty))
         if est is not None:
             est.timings_ms["total_ms"] = (time.perf_counter() - t0) * 1e3
+            est.timings_ms["cpu_ms"] = (time.process_time() - c0) * 1e3
             estimates.append(est)
     duration = float(t_frames[-1] - t_frames[0]) * 1e-9 if len(t_frames) > 1 else 0.0
     return VioResult(estimates, vio.warnings, frames_in=len(t_frames), duration_s=duration)

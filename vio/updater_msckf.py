@@ -94,34 +94,37 @@ class MsckfUpdater:
 
     # ----------------------------------------------------------- assembling
     def _collect(self, state: State, tracks: list[FeatureTrack]):
-        pos = {c.t_ns: i for i, c in enumerate(state.clones)}
-        feat, clone, cam, xy, slot, n_views, kept = [], [], [], [], [], [], []
+        """Flatten the observations of the usable tracks into views (cam0, then cam1 if matched)."""
+        clone_t = np.array([c.t_ns for c in state.clones], dtype=np.int64)
         tracks = sorted(tracks, key=len, reverse=True)[: self.options.max_features_per_update]
-        for tr in tracks:
-            rows = [(pos[t], a, b) for t, a, b in zip(tr.t_ns, tr.xy0, tr.xy1, strict=True) if t in pos]
-            if len(rows) < self.options.min_observation_clones:
-                continue
-            f = len(kept)
-            k = 0
-            for j, a, b in rows:
-                feat.append(f), clone.append(j), cam.append(0), xy.append(a), slot.append(k)
-                k += 1
-                if np.all(np.isfinite(b)):
-                    feat.append(f), clone.append(j), cam.append(1), xy.append(b), slot.append(k)
-                    k += 1
-            n_views.append(k)
-            kept.append(tr)
-        if not kept:
-            return None, kept
-        obs = _Observations(
-            np.asarray(feat),
-            np.asarray(clone),
-            np.asarray(cam),
-            np.asarray(xy, dtype=np.float64),
-            np.asarray(slot),
-            np.asarray(n_views),
-        )
-        return obs, kept
+        tracks = [tr for tr in tracks if len(tr) >= self.options.min_observation_clones]
+        if not tracks or len(clone_t) == 0:
+            return None, []
+        owner = np.concatenate([np.full(len(tr), f) for f, tr in enumerate(tracks)])
+        t = np.concatenate([tr.t_ns for tr in tracks]).astype(np.int64)
+        xy0 = np.concatenate([tr.xy0 for tr in tracks]).reshape(-1, 2)
+        xy1 = np.concatenate([tr.xy1 for tr in tracks]).reshape(-1, 2)
+        j = np.minimum(np.searchsorted(clone_t, t), len(clone_t) - 1)
+        inside = clone_t[j] == t
+        ok_feat = np.bincount(owner[inside], minlength=len(tracks)) >= self.options.min_observation_clones
+        keep = inside & ok_feat[owner]
+        if not np.any(keep):
+            return None, []
+        owner = (np.cumsum(ok_feat) - 1)[owner[keep]]
+        j, xy0, xy1 = j[keep], xy0[keep], xy1[keep]
+        kept = [tr for tr, ok in zip(tracks, ok_feat, strict=True) if ok]
+        stereo = np.all(np.isfinite(xy1), axis=1)
+        # Views: every cam0 observation, followed by its cam1 one when matched.
+        n_obs = len(owner)
+        order = np.argsort(np.concatenate([np.arange(n_obs) * 2, np.where(stereo)[0] * 2 + 1]), kind="stable")
+        feat = np.concatenate([owner, owner[stereo]])[order]
+        clone = np.concatenate([j, j[stereo]])[order]
+        cam = np.concatenate([np.zeros(n_obs, int), np.ones(int(stereo.sum()), int)])[order]
+        xy = np.concatenate([xy0, xy1[stereo]])[order]
+        n_views = np.bincount(feat, minlength=len(kept))
+        start = np.concatenate([[0], np.cumsum(n_views)[:-1]])
+        slot = np.arange(len(feat)) - start[feat]
+        return _Observations(feat, clone, cam, xy, slot, n_views), kept
 
     def _camera_poses(self, state: State, fej: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """World poses of the IMU and of both cameras for every clone."""
@@ -207,18 +210,21 @@ class MsckfUpdater:
         return r, J_pose, J_f, J_ext
 
     def _project_and_gate(self, state: State, obs: _Observations, p_feat: np.ndarray):
-        """Null-space projected, gated rows per group of features with the same number of rows.
+        """Null-space projected, gated rows, computed per group of features of similar size.
 
-        Returns [(columns, H (rows, len(columns)), r (rows,))]: each group only carries the
-        state columns its features touch (their clones and the extrinsics)."""
+        Features are grouped by their number of measurement rows rounded up to a short ladder of
+        sizes (zero rows pad the rest: Householder reflections leave them zero), so a few batched
+        passes cover the update. Returns [(columns, H (rows, len(columns)), r (rows,))]: each group
+        only carries the state columns its features touch (their clones and the extrinsics)."""
         r, J_pose, J_f, J_ext = self.measurement_jacobians(state, obs, p_feat)
         n_rows = 2 * obs.n_views
+        n_pad_all = _ROW_LADDER[np.searchsorted(_ROW_LADDER, n_rows)]
         blocks = []
         passed = 0
         ext = state.extrinsics_index
         base = state.clone_index(0)
-        for n in np.unique(n_rows):
-            feats = np.where(n_rows == n)[0]
+        for n in np.unique(n_pad_all):
+            feats = np.where(n_pad_all == n)[0]
             G = len(feats)
             local = np.full(len(obs.n_views), -1)
             local[feats] = np.arange(G)
@@ -230,7 +236,7 @@ class MsckfUpdater:
             col_of_clone[clones] = 6 * np.arange(len(clones))
             n_ext = 6 if ext is not None else 0
             n_cols = 6 * len(clones) + n_ext
-            columns = np.concatenate([base + 6 * clones[:, None] + np.arange(6)]).reshape(-1)
+            columns = (base + 6 * clones[:, None] + np.arange(6)).reshape(-1)
             if ext is not None:
                 columns = np.concatenate([columns, ext + np.arange(6)])
             A = np.zeros((G, n, n_cols + 1))  # [H_x | r] on the group's columns
@@ -244,16 +250,18 @@ class MsckfUpdater:
             Hf[g[:, None], rows, :] = J_f[sel]
             A = _left_nullspace_project(Hf, A)
             Ho, ro = A[:, :, :n_cols], A[:, :, n_cols]
-            # Chi-square gate per feature: ro^T (Ho P Ho^T + I)^-1 ro.
+            # Chi-square gate per feature: ro^T (Ho P Ho^T + I)^-1 ro (padding rows give identity).
             P_cc = state.P[np.ix_(columns, columns)]
             HoP = (Ho.reshape(-1, n_cols) @ P_cc).reshape(G, n - 3, n_cols)
             S = HoP @ np.transpose(Ho, (0, 2, 1))
             S += np.eye(n - 3)[None]
             gamma = np.einsum("gi,gi->g", ro, np.linalg.solve(S, ro[..., None])[..., 0])
-            ok = gamma < chi2_threshold(int(n - 3), self.options.chi2_quantile)
+            dof = n_rows[feats] - 3
+            ok = gamma < np.array([chi2_threshold(int(d), self.options.chi2_quantile) for d in dof])
             passed += int(ok.sum())
             if np.any(ok):
-                blocks.append((columns, Ho[ok].reshape(-1, n_cols), ro[ok].reshape(-1)))
+                real = np.arange(n - 3)[None, :] < dof[ok][:, None]  # drop the padding rows
+                blocks.append((columns, Ho[ok][real], ro[ok][real]))
         return blocks, passed
 
 
@@ -286,6 +294,10 @@ def stacked_update(
     return information_update(state, Y, b)
 
 
+# Row counts the feature groups are padded to (a feature has 2 rows per camera observation).
+_ROW_LADDER = np.array([6, 8, 10, 12, 16, 20, 24, 32, 40, 48, 64, 80, 96, 128, 160, 192, 256, 384, 512, 1024])
+
+
 def _left_nullspace_project(Hf: np.ndarray, A: np.ndarray) -> np.ndarray:
     """Rows of Q2^T A, where [Q1 Q2] is the QR basis of each feature Jacobian Hf (G, n, 3).
 
@@ -300,10 +312,10 @@ def _left_nullspace_project(Hf: np.ndarray, A: np.ndarray) -> np.ndarray:
         v[:, 0] += sign * alpha
         vv = np.einsum("gi,gi->g", v, v)
         scale = np.where(vv > 1e-300, 2.0 / np.where(vv > 1e-300, vv, 1.0), 0.0)
-        Hf[:, k:, k:] -= (scale[:, None] * v)[:, :, None] * np.einsum("gi,gij->gj", v, Hf[:, k:, k:])[
-            :, None, :
-        ]
-        A[:, k:, :] -= (scale[:, None] * v)[:, :, None] * np.einsum("gi,gij->gj", v, A[:, k:, :])[:, None, :]
+        sv = (scale[:, None] * v)[:, :, None]  # (G, m, 1)
+        vt = v[:, None, :]  # (G, 1, m)
+        Hf[:, k:, k:] -= sv * (vt @ Hf[:, k:, k:])
+        A[:, k:, :] -= sv * (vt @ A[:, k:, :])
     return A[:, 3:, :]
 
 

@@ -158,3 +158,34 @@ def test_information_update_equals_qr_compressed_update():
     dx2 = information_update(s2, H.T @ H, H.T @ r)
     assert np.allclose(dx1, dx2, rtol=1e-6, atol=1e-9)
     assert np.allclose(s1.P, s2.P, rtol=1e-5, atol=1e-9)
+
+
+def test_zupt_measurement_leaves_yaw_unobservable():
+    """The still measurement (gyro, accel and v = 0 in the IMU frame) has the yaw direction in its
+    null space even when the estimate is creeping (v != 0), so a ZUPT never invents heading."""
+    from vio.imu_buffer import ImuSamples
+    from vio.propagator import ImuNoise
+    from vio.updater_zupt import still_measurement
+
+    rng = np.random.default_rng(5)
+    run = sy.generate(sy.SyntheticConfig(duration_s=0.5, n_landmarks=10))
+    imu, P0 = sy.truth_start(run)
+    imu.R_world_imu = exp_so3(rng.normal(0, 1, 3)) @ imu.R_world_imu
+    imu.v_imu_in_world = np.array([0.04, -0.03, 0.01])
+    state = State(imu, P0, np.eye(3), np.zeros(3))
+    samples = ImuSamples(np.arange(10) * 5_000_000, rng.normal(0, 0.01, (10, 3)), rng.normal(0, 0.1, (10, 3)))
+    m = still_measurement(
+        state,
+        samples,
+        ImuNoise(1e-4, 1e-5, 1e-3, 1e-3),
+        9.81,
+        imu_noise_inflation=1.0,
+        velocity_sigma_m_s=0.01,
+    )
+    g = np.array([0.0, 0.0, 1.0])
+    N = np.zeros(IMU_DIM)
+    N[0:3] = g
+    N[3:6] = -np.cross(state.imu_fej.p_imu_in_world, g)
+    N[6:9] = -np.cross(state.imu_fej.v_imu_in_world, g)
+    assert np.abs(m.H @ N).max() < 1e-12
+    assert np.abs(m.H[6:9, 6:9] @ state.imu.v_imu_in_world).max() > 0.01  # it does see the velocity
