@@ -21,7 +21,7 @@ from rich.table import Table
 from scipy.spatial.transform import Rotation
 
 from flightlog import import_open3d
-from sim.sensors import StereoRenderer
+from sim.sensors import StereoConfig, StereoRenderer
 from sim.sensors.renderer import RenderTimings
 from sim.world import BridgeWorld
 
@@ -63,12 +63,13 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--frames", type=int, default=30)
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--scale", type=float, default=1.0, help="camera resolution factor (StereoConfig.scaled)")
     ap.add_argument("--save", type=Path, help="write a PNG of views (image, depth, labels)")
     args = ap.parse_args()
     console = Console()
     with console.status("building the world"):
         world = BridgeWorld()
-        renderer = StereoRenderer(world, threads=args.threads)
+        renderer = StereoRenderer(world, StereoConfig().scaled(args.scale), threads=args.threads)
     poses = inspection_poses(world, args.frames)
     with console.status("warm-up pass (baking the textures in view)"):
         t0 = time.perf_counter()

@@ -21,6 +21,9 @@ def simulate(
     speedup: Annotated[float, typer.Option(help="simulated seconds per wall second (physics pacing)")] = 1.0,
     images: Annotated[bool, typer.Option("--images/--no-images", help="render the stereo camera")] = True,
     sensors: Annotated[Path | None, typer.Option(help="recorder YAML (sim.recording.RecorderConfig)")] = None,
+    camera_scale: Annotated[
+        float, typer.Option(help="camera resolution factor (0.5: 376x240, a quarter of the rays)")
+    ] = 1.0,
 ) -> None:
     """Plan a default inspection, fly it in the SITL over MAVLink, and write the flight log."""
     from rich.console import Console
@@ -96,7 +99,12 @@ def simulate(
     recorder = FlightRecorder(
         world,
         out,
-        rec_cfg.model_copy(update={"record_images": images and rec_cfg.record_images}),
+        rec_cfg.model_copy(
+            update={
+                "record_images": images and rec_cfg.record_images,
+                "stereo": rec_cfg.stereo.scaled(camera_scale),
+            }
+        ),
         mission_plan=Path(sorties[0][0]),
         meta={
             "sim_seed": sim_cfg.seed,

@@ -71,6 +71,23 @@ class StereoConfig(_Model):
     max_blur_samples: int = Field(5, ge=1)
     exposure: ExposureConfig = Field(default_factory=ExposureConfig)
 
+    def scaled(self, factor: float) -> StereoConfig:
+        """The same cameras at `factor` times the resolution (same field of view and distortion): a
+        cheaper render for quick runs (0.5: a quarter of the rays)."""
+        w, h = round(self.resolution[0] * factor), round(self.resolution[1] * factor)
+        sx, sy = w / self.resolution[0], h / self.resolution[1]
+
+        def scale(c: PinholeRadtan) -> PinholeRadtan:
+            fu, fv, cu, cv = c.intrinsics  # pixel centres: (c + 0.5) scales
+            return PinholeRadtan(
+                intrinsics=(fu * sx, fv * sy, (cu + 0.5) * sx - 0.5, (cv + 0.5) * sy - 0.5),
+                distortion=c.distortion,
+            )
+
+        return self.model_copy(
+            update={"resolution": (w, h), "cam0": scale(self.cam0), "cam1": scale(self.cam1)}
+        )
+
     def calibrations(self) -> dict[str, CameraCalibration]:
         """cam0 (left) and cam1 (right) with T_BS = T_head_cam."""
         out = {}

@@ -297,3 +297,12 @@ def test_a_crack_thinner_than_a_pixel_still_darkens_its_pixels(world, renderer):
     # Area coverage: about (width / pixel) x (1 - crack albedo ratio), spread by the filtering.
     assert darkening > 0.3 * expect.mean() * (1 - world.config.texture.crack_interior_albedo_ratio)
     assert darkening < 1.5 * expect.mean()
+
+
+def test_scaled_cameras_keep_the_field_of_view():
+    full, half = StereoConfig(), StereoConfig().scaled(0.5)
+    assert half.resolution == (376, 240)
+    c_full, c_half = full.calibrations()["cam0"], half.calibrations()["cam0"]
+    corner = np.array([[0.3, -0.2, 1.0]])
+    np.testing.assert_allclose((c_half.project(corner) + 0.5) * 2, c_full.project(corner) + 0.5, atol=1e-9)
+    np.testing.assert_array_equal(c_half.T_body_cam, c_full.T_body_cam)
