@@ -28,7 +28,7 @@ def augment(img: np.ndarray, cfg: AugmentConfig, rng: np.random.Generator) -> np
     lo, hi = cfg.crop_scale
     if hi < 1.0 or lo < 1.0:
         n = img.shape[0]
-        side = max(8, int(round(n * float(rng.uniform(lo, hi)))))
+        side = max(8, round(n * float(rng.uniform(lo, hi))))
         if side < n:
             y0, x0 = (int(v) for v in rng.integers(0, n - side + 1, size=2))
             x = cv2.resize(img[y0 : y0 + side, x0 : x0 + side], (n, n), interpolation=cv2.INTER_LINEAR)

@@ -44,9 +44,14 @@ class BuildResult:
     counts: dict[str, int] = field(default_factory=dict)  # positives/negatives/dropped/duplicates
 
 
-def rule_label(counts: dict[str, int], totals: dict[str, int], k: float, area: int,
-               max_threshold_fraction: float | None = None) -> str | None:
-    """The paper's rule for one cut: its labelled pixels per class (`counts`) against the image's (`totals`)."""
+def rule_label(
+    counts: dict[str, int],
+    totals: dict[str, int],
+    k: float,
+    area: int,
+    max_threshold_fraction: float | None = None,
+) -> str | None:
+    """The paper's rule for one cut: its labelled pixels per class (`counts`) vs the image's (`totals`)."""
     if sum(counts.values()) == 0:
         return "no_defect"
     best, best_ratio = None, 0.0
@@ -54,7 +59,9 @@ def rule_label(counts: dict[str, int], totals: dict[str, int], k: float, area: i
         total = totals.get(c, 0)
         if n <= 0 or total <= 0:
             continue
-        threshold = k * total if max_threshold_fraction is None else min(k * total, max_threshold_fraction * area)
+        threshold = (
+            k * total if max_threshold_fraction is None else min(k * total, max_threshold_fraction * area)
+        )
         ratio = n / threshold
         if ratio >= 1.0 and ratio > best_ratio:
             best, best_ratio = c, ratio
@@ -74,8 +81,9 @@ class _Counter:
         return {c: int(t[y + s, x + s] - t[y, x + s] - t[y + s, x] + t[y, x]) for c, t in self.tables.items()}
 
 
-def cut_image(masks: dict[str, np.ndarray], shape: tuple[int, int], cfg: BuildConfig,
-              rng: np.random.Generator) -> tuple[list[Cut], dict[str, int]]:
+def cut_image(
+    masks: dict[str, np.ndarray], shape: tuple[int, int], cfg: BuildConfig, rng: np.random.Generator
+) -> tuple[list[Cut], dict[str, int]]:
     """The kept cuts of one image (after the rule and position de-duplication) and tallies."""
     h, w = shape
     masks = {c: m for c, m in masks.items() if c in DEFECTS}
@@ -100,7 +108,9 @@ def cut_image(masks: dict[str, np.ndarray], shape: tuple[int, int], cfg: BuildCo
                 continue
             seen.add((x, y))
             counts = counter.counts(x, y, size) if counter else {}
-            label = rule_label(counts, counter.totals if counter else {}, k, size * size, cfg.max_threshold_fraction)
+            label = rule_label(
+                counts, counter.totals if counter else {}, k, size * size, cfg.max_threshold_fraction
+            )
             if label is None:
                 tally["dropped"] += 1
             elif label == "no_defect":
@@ -116,8 +126,9 @@ def cut_image(masks: dict[str, np.ndarray], shape: tuple[int, int], cfg: BuildCo
     return cuts, tally
 
 
-def build_subimages(items: Iterable[LabelledImage], out: Path | str, cfg: BuildConfig | None = None,
-                    total: int | None = None) -> BuildResult:
+def build_subimages(
+    items: Iterable[LabelledImage], out: Path | str, cfg: BuildConfig | None = None, total: int | None = None
+) -> BuildResult:
     """Cut every labelled image into sub-images under out/<class>/ and return their manifest."""
     import cv2
 
@@ -153,8 +164,9 @@ def build_subimages(items: Iterable[LabelledImage], out: Path | str, cfg: BuildC
             bgr = patch if patch.ndim == 2 else cv2.cvtColor(np.ascontiguousarray(patch), cv2.COLOR_RGB2BGR)
             if not cv2.imwrite(str(path), bgr):
                 raise OSError(f"{path}: could not write sub-image")
-            result.manifest.samples.append(Sample(path.resolve(), cut.label, item.source, cut.size, cut.size,
-                                                  "", f"cut{cut.size}"))
+            result.manifest.samples.append(
+                Sample(path.resolve(), cut.label, item.source, cut.size, cut.size, "", f"cut{cut.size}")
+            )
     result.counts = tallies
     return result
 

@@ -50,8 +50,13 @@ def save_model(path: Path | str, model: FVGG | CompactNet, info: ModelInfo, half
     """Write atomically; floating tensors in float16 when `half` (FVGG: 270 MB instead of 540 MB)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    sd = {k: (v.half() if half and v.is_floating_point() and v.numel() > 4096 else v.clone())
-          for k, v in model.state_dict().items()}
+    frozen = _frozen_names(model)  # kept exact: they are the initial weights (and key the feature cache)
+    sd = {
+        k: (
+            v.half() if half and v.is_floating_point() and v.numel() > 4096 and k not in frozen else v.clone()
+        )
+        for k, v in model.state_dict().items()
+    }
     payload = {
         "format": FORMAT,
         "arch": info.arch,
@@ -63,8 +68,11 @@ def save_model(path: Path | str, model: FVGG | CompactNet, info: ModelInfo, half
         "state_dict": sd,
     }
     if isinstance(model, FVGG):
-        payload["fvgg"] = {"frozen_layers": model.frozen_layers, "convention": model.norm.convention_name,
-                           "n_classes": model.n_classes}
+        payload["fvgg"] = {
+            "frozen_layers": model.frozen_layers,
+            "convention": model.norm.convention_name,
+            "n_classes": model.n_classes,
+        }
     else:
         payload["compact"] = model.spec.model_dump()
     tmp = path.with_name(path.name + ".tmp")
@@ -73,12 +81,20 @@ def save_model(path: Path | str, model: FVGG | CompactNet, info: ModelInfo, half
     return path
 
 
+def _frozen_names(model: FVGG | CompactNet) -> set[str]:
+    if not isinstance(model, FVGG):
+        return set()
+    return {n for n, p in model.named_parameters() if not p.requires_grad}
+
+
 def load_model(path: Path | str | None = None) -> tuple[FVGG | CompactNet, ModelInfo]:
     """A model in eval mode and its info; None loads the shipped compact model (logged)."""
     if path is None:
         path = DEFAULT_MODEL
         if not path.is_file():
-            raise ModelFileError(path, "the shipped default model is missing (train one with `bridgescan train`)")
+            raise ModelFileError(
+                path, "the shipped default model is missing (train one with `bridgescan train`)"
+            )
         log.info("no model given: using the shipped default %s", path)
     path = Path(path)
     if not path.is_file():
@@ -101,8 +117,17 @@ def load_model(path: Path | str | None = None) -> tuple[FVGG | CompactNet, Model
         sd = {k: v.float() if v.is_floating_point() else v for k, v in payload["state_dict"].items()}
         model.load_state_dict(sd)
     except (KeyError, RuntimeError, ValueError) as exc:
-        raise ModelFileError(path, f"model file is incomplete or does not match its architecture: {exc}") from exc
+        raise ModelFileError(
+            path, f"model file is incomplete or does not match its architecture: {exc}"
+        ) from exc
     model.input_size = int(payload["input_size"])
-    info = ModelInfo(arch, tuple(payload["classes"]), int(payload["input_size"]), path,
-                     dict(payload.get("thresholds", {})), payload.get("metrics", {}), payload.get("meta", {}))
+    info = ModelInfo(
+        arch,
+        tuple(payload["classes"]),
+        int(payload["input_size"]),
+        path,
+        dict(payload.get("thresholds", {})),
+        payload.get("metrics", {}),
+        payload.get("meta", {}),
+    )
     return model.eval(), info

@@ -21,8 +21,15 @@ class CompactSpec(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
     window_px: int = 64
-    layers: list[tuple[int, int, int]] = [(4, 2, 16), (3, 2, 32), (3, 1, 48), (3, 2, 64), (3, 1, 64),
-                                          (2, 2, 96), (2, 1, 128)]
+    layers: list[tuple[int, int, int]] = [
+        (4, 2, 16),
+        (3, 2, 32),
+        (3, 1, 48),
+        (3, 2, 64),
+        (3, 1, 64),
+        (2, 2, 96),
+        (2, 1, 128),
+    ]
     dropout: float = 0.2
     n_classes: int = 3
 
@@ -40,11 +47,16 @@ class CompactNet(nn.Module):
         blocks: list[nn.Module] = []
         c_in = 1
         for k, s, c_out in self.spec.layers:
-            blocks += [nn.Conv2d(c_in, c_out, k, stride=s, padding=0, bias=False), nn.BatchNorm2d(c_out),
-                       nn.ReLU(inplace=True)]
+            blocks += [
+                nn.Conv2d(c_in, c_out, k, stride=s, padding=0, bias=False),
+                nn.BatchNorm2d(c_out),
+                nn.ReLU(inplace=True),
+            ]
             c_in = c_out
         self.features = nn.Sequential(*blocks)
-        self.classifier = nn.Sequential(nn.Dropout(self.spec.dropout), nn.Conv2d(c_in, self.spec.n_classes, 1))
+        self.classifier = nn.Sequential(
+            nn.Dropout(self.spec.dropout), nn.Conv2d(c_in, self.spec.n_classes, 1)
+        )
         self.stride_px = 1
         for _, s, _ in self.spec.layers:
             self.stride_px *= s

@@ -61,7 +61,7 @@ class BuildConfig(_Config):
     cuts_per_image: int = Field(400, ge=1)  # random cuts tried per image and size
     max_negatives_per_image: int | None = 60  # None keeps every negative cut
     # Large defects: k*N can exceed what a cut can hold (then nothing would be positive); the threshold is
-    # capped at this fraction of the cut's area (it changes nothing while k*N is below it). None: the bare rule.
+    # capped at this fraction of the cut's area (no change while k*N is below it). None: the bare rule.
     max_threshold_fraction: float | None = Field(0.5, gt=0.0, le=1.0)
     seed: int = 0
     image_format: Literal["png", "jpg"] = "png"
@@ -120,6 +120,7 @@ class TrainConfig(_Config):
     cache_dir: Path | None = None  # default: $XDG_CACHE_HOME/bridgescan/features (shared by runs)
     cache_dtype: Literal["float16", "float32"] = "float16"
     trunk_precision: Literal["bf16", "fp32"] = "bf16"  # bf16 runs the frozen trunk ~4x faster on AVX512/AMX
+    head_precision: Literal["bf16", "fp32"] = "bf16"  # autocast of the trained layers (fp32 weights)
     max_train_per_source_class: int | None = None  # cap redundant patches of one photo
     checkpoint_every: int = 100
     threads: int = 2

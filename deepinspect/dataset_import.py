@@ -70,12 +70,16 @@ def import_folders(root: Path | str, cfg: ImportConfig | None = None) -> ImportR
     unknown = [p.name for p in folders if p.name not in cfg.class_of_folder]
     known = [p for p in folders if p.name in cfg.class_of_folder]
     if not known:
-        raise ManifestError(root, f"no class folders found (expected some of {sorted(cfg.class_of_folder)}; "
-                                  f"found {unknown})")
+        raise ManifestError(
+            root, f"no class folders found (expected some of {sorted(cfg.class_of_folder)}; found {unknown})"
+        )
     files: list[tuple[Path, str]] = []
     for folder in known:
-        files += [(p, folder.name) for p in sorted(folder.rglob("*"))
-                  if p.is_file() and p.suffix.lower() in cfg.extensions]
+        files += [
+            (p, folder.name)
+            for p in sorted(folder.rglob("*"))
+            if p.is_file() and p.suffix.lower() in cfg.extensions
+        ]
     result = ImportResult(Manifest())
     for path, folder in track(files, "import"):
         label = cfg.class_of_folder[folder]

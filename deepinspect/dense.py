@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
-import torch.nn.functional as F
+import torch.nn.functional as F  # noqa: N812 (torch convention)
 
 from deepinspect.compact import CompactNet
 from deepinspect.model import FVGG
@@ -149,7 +149,9 @@ class DenseClassifier:
 
     def _n_windows(self, H: int, W: int) -> tuple[int, int]:
         if isinstance(self.model, CompactNet):
-            return ((H - self.window_px) // self.stride_px + 1 if H >= self.window_px else 0,
-                    (W - self.window_px) // self.stride_px + 1 if W >= self.window_px else 0)
+            return (
+                (H - self.window_px) // self.stride_px + 1 if self.window_px <= H else 0,
+                (W - self.window_px) // self.stride_px + 1 if self.window_px <= W else 0,
+            )
         # pool5 has floor(n / 32) cells (five floor-halvings), a window spans k of them
         return max(0, H // 32 - self._k + 1), max(0, W // 32 - self._k + 1)

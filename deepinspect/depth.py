@@ -30,17 +30,20 @@ class StereoDepth:
         import cv2
 
         T_cam1_cam0 = np.linalg.inv(self.cam1.T_body_cam) @ self.cam0.T_body_cam
-        R, t = T_cam1_cam0[:3, :3], T_cam1_cam0[:3, 3]
+        R, t = np.ascontiguousarray(T_cam1_cam0[:3, :3]), np.ascontiguousarray(T_cam1_cam0[:3, 3:4])
         size = (self.cam0.width, self.cam0.height)
-        R1, R2, P1, P2, Q, _, _ = cv2.stereoRectify(self.cam0.K, self.cam0.dist, self.cam1.K, self.cam1.dist,
-                                                    size, R, t, alpha=0)
+        R1, R2, P1, P2, _, _, _ = cv2.stereoRectify(
+            self.cam0.K, self.cam0.dist, self.cam1.K, self.cam1.dist, size, R, t, alpha=0
+        )
         m0 = cv2.initUndistortRectifyMap(self.cam0.K, self.cam0.dist, R1, P1, size, cv2.CV_32FC1)
         m1 = cv2.initUndistortRectifyMap(self.cam1.K, self.cam1.dist, R2, P2, size, cv2.CV_32FC1)
         # where each original cam0 pixel (on a coarse grid) lands in the rectified image
         g = self.grid_px
         ys, xs = np.mgrid[0 : self.cam0.height : g, 0 : self.cam0.width : g]
         pts = np.stack([xs.ravel(), ys.ravel()], 1).astype(np.float64)
-        rect = cv2.undistortPoints(pts.reshape(-1, 1, 2), self.cam0.K, self.cam0.dist, R=R1, P=P1).reshape(-1, 2)
+        rect = cv2.undistortPoints(pts.reshape(-1, 1, 2), self.cam0.K, self.cam0.dist, R=R1, P=P1).reshape(
+            -1, 2
+        )
         baseline_m = float(np.linalg.norm(t))
         return m0, m1, P1[0, 0], baseline_m, rect, xs.shape
 
@@ -51,9 +54,17 @@ class StereoDepth:
         m0, m1, f_rect, baseline_m, rect, grid_shape = self._rect
         l_r = cv2.remap(left, m0[0], m0[1], cv2.INTER_LINEAR)
         r_r = cv2.remap(right, m1[0], m1[1], cv2.INTER_LINEAR)
-        sgbm = cv2.StereoSGBM_create(minDisparity=0, numDisparities=self.num_disparities, blockSize=self.block_size,
-                                     P1=8 * self.block_size**2, P2=32 * self.block_size**2, uniquenessRatio=10,
-                                     speckleWindowSize=100, speckleRange=2, mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
+        sgbm = cv2.StereoSGBM_create(
+            minDisparity=0,
+            numDisparities=self.num_disparities,
+            blockSize=self.block_size,
+            P1=8 * self.block_size**2,
+            P2=32 * self.block_size**2,
+            uniquenessRatio=10,
+            speckleWindowSize=100,
+            speckleRange=2,
+            mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY,
+        )
         disp = sgbm.compute(l_r, r_r).astype(np.float32) / 16.0
         xi = np.clip(np.round(rect[:, 0]).astype(int), 0, disp.shape[1] - 1)
         yi = np.clip(np.round(rect[:, 1]).astype(int), 0, disp.shape[0] - 1)

@@ -15,6 +15,7 @@ from deepinspect.config import DetectConfig
 from deepinspect.dense import DenseClassifier, to_tensor
 from deepinspect.depth import depth_source
 from deepinspect.detections import DetectionsWriter, FrameDetections, Window
+from deepinspect.metrics import decide
 from deepinspect.progress import progress_bar
 from deepinspect.scale import fill_depth, scale_bands
 from flightlog import FlightLog, LogError
@@ -37,8 +38,14 @@ class Detector:
     def model_info(self) -> ModelInfo:
         return self.info
 
-    def detect(self, image: np.ndarray, t_ns: int, focal_px: float, depth_m: np.ndarray | None = None,
-               camera: str = "cam0") -> FrameDetections:
+    def detect(
+        self,
+        image: np.ndarray,
+        t_ns: int,
+        focal_px: float,
+        depth_m: np.ndarray | None = None,
+        camera: str = "cam0",
+    ) -> FrameDetections:
         """Windows covering `window_m` at each part's depth (planned standoff where depth is unknown)."""
         import cv2
 
@@ -49,26 +56,32 @@ class Detector:
         net = self.dense.window_px
         windows: list[Window] = []
         for band in scale_bands(depth, focal_px, net, self.cfg):
-            size = (max(1, round(W * band.scale)), max(1, round(H * band.scale)))
+            # only the part of the frame this band serves (plus a window of margin) is rescaled and run
+            ys, xs = np.nonzero(band.mask)
+            margin = int(np.ceil(net / band.scale))
+            bx0, by0 = max(0, xs.min() - margin), max(0, ys.min() - margin)
+            bx1, by1 = min(W, xs.max() + 1 + margin), min(H, ys.max() + 1 + margin)
+            part = image[by0:by1, bx0:bx1]
+            size = (max(1, round(part.shape[1] * band.scale)), max(1, round(part.shape[0] * band.scale)))
             interp = cv2.INTER_AREA if band.scale < 1.0 else cv2.INTER_LINEAR
-            scaled = cv2.resize(image, size, interpolation=interp)
+            scaled = cv2.resize(part, size, interpolation=interp)
             probs, grid = self.dense.prob_map(to_tensor(scaled))
             if probs.size == 0:
                 continue
-            sx, sy = size[0] / W, size[1] / H
+            sx, sy = size[0] / part.shape[1], size[1] / part.shape[0]
             for i, y0 in enumerate(grid.y0):
                 for j, x0 in enumerate(grid.x0):
-                    cx = min(W - 1, int((x0 + net / 2) / sx))
-                    cy = min(H - 1, int((y0 + net / 2) / sy))
+                    cx = min(W - 1, bx0 + int((x0 + net / 2) / sx))
+                    cy = min(H - 1, by0 + int((y0 + net / 2) / sy))
                     if not band.mask[cy, cx]:
                         continue
-                    x, y = int(round(x0 / sx)), int(round(y0 / sy))
-                    w = min(W - x, int(round(net / sx)))
-                    h = min(H - y, int(round(net / sy)))
+                    x, y = bx0 + round(x0 / sx), by0 + round(y0 / sy)
+                    w = min(W - x, round(net / sx))
+                    h = min(H - y, round(net / sy))
                     windows.append(Window(x, y, w, h, [float(v) for v in probs[i, j]]))
         med = float(np.median(depth))
-        win_px = int(round(focal_px * self.cfg.window_m / med))
-        stride_px = int(round(win_px * self.dense.stride_px / net))
+        win_px = round(focal_px * self.cfg.window_m / med)
+        stride_px = round(win_px * self.dense.stride_px / net)
         return FrameDetections(int(t_ns), camera, win_px, stride_px, list(self.classes), windows)
 
 
@@ -83,8 +96,13 @@ class DetectSummary:
     overlay: Path | None = None
 
 
-def detect_log(log_dir: Path | str, out: Path | str, model_path: Path | str | None = None,
-               cfg: DetectConfig | None = None, overlay: Path | str | None = None) -> DetectSummary:
+def detect_log(
+    log_dir: Path | str,
+    out: Path | str,
+    model_path: Path | str | None = None,
+    cfg: DetectConfig | None = None,
+    overlay: Path | str | None = None,
+) -> DetectSummary:
     """Detections of every `frame_step`-th frame of a log, written to `out` (JSON lines) as they come.
 
     `overlay`: a folder (PNG sequence) or a .mp4/.avi file (video) of the frames with the decisions.
@@ -95,7 +113,9 @@ def detect_log(log_dir: Path | str, out: Path | str, model_path: Path | str | No
     detector = Detector(model_path, cfg)
     flight = FlightLog.open(log_dir)
     if cfg.camera not in flight.camera_names:
-        raise LogError(flight.mav0 / cfg.camera, f"camera '{cfg.camera}' not in this log ({flight.camera_names})")
+        raise LogError(
+            flight.mav0 / cfg.camera, f"camera '{cfg.camera}' not in this log ({flight.camera_names})"
+        )
     cam = flight.camera(cfg.camera)
     stream = flight.images(cfg.camera)
     mode, depth_of = depth_source(flight, cfg.depth, cfg.camera)
@@ -119,8 +139,6 @@ def detect_log(log_dir: Path | str, out: Path | str, model_path: Path | str | No
             writer.write(frame)
             summary.frames += 1
             summary.windows += len(frame.windows)
-            from deepinspect.metrics import decide
-
             if frame.windows:
                 ids = decide(frame.probs(), detector.classes, detector.thresholds)
                 for c_id, c in enumerate(detector.classes[1:], start=1):

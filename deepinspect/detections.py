@@ -53,12 +53,26 @@ class FrameDetections:
         return np.array([(w.x, w.y, w.w, w.h) for w in self.windows], dtype=np.int64).reshape(-1, 4)
 
     def to_json(self) -> str:
-        return json.dumps({
-            "t_ns": int(self.t_ns), "camera": self.camera, "window_px": int(self.window_px),
-            "stride_px": int(self.stride_px), "classes": list(self.classes),
-            "windows": [{"x": int(w.x), "y": int(w.y), "w": int(w.w), "h": int(w.h),
-                         "p": [round(float(v), 5) for v in w.p]} for w in self.windows],
-        }, separators=(",", ":"))
+        return json.dumps(
+            {
+                "t_ns": int(self.t_ns),
+                "camera": self.camera,
+                "window_px": int(self.window_px),
+                "stride_px": int(self.stride_px),
+                "classes": list(self.classes),
+                "windows": [
+                    {
+                        "x": int(w.x),
+                        "y": int(w.y),
+                        "w": int(w.w),
+                        "h": int(w.h),
+                        "p": [round(float(v), 5) for v in w.p],
+                    }
+                    for w in self.windows
+                ],
+            },
+            separators=(",", ":"),
+        )
 
 
 class DetectionsWriter:
@@ -112,17 +126,32 @@ def parse_frame(path: Path, lineno: int, line: str) -> FrameDetections:
             raise DetectionsError(path, f"line {lineno}: window {k} is not an object")
         p = w.get("p")
         if not isinstance(p, list) or len(p) != len(classes):
-            raise DetectionsError(path, f"line {lineno}: window {k}: 'p' must have {len(classes)} probabilities")
+            raise DetectionsError(
+                path, f"line {lineno}: window {k}: 'p' must have {len(classes)} probabilities"
+            )
         try:
             pv = [float(v) for v in p]
         except (TypeError, ValueError) as exc:
             raise DetectionsError(path, f"line {lineno}: window {k}: 'p' must be numbers") from exc
         if not all(np.isfinite(pv)):
             raise DetectionsError(path, f"line {lineno}: window {k}: 'p' has NaN/inf")
-        out.append(Window(_int(path, lineno, w, "x"), _int(path, lineno, w, "y"), _int(path, lineno, w, "w"),
-                          _int(path, lineno, w, "h"), pv))
-    return FrameDetections(_int(path, lineno, obj, "t_ns"), camera, _int(path, lineno, obj, "window_px"),
-                           _int(path, lineno, obj, "stride_px"), list(classes), out)
+        out.append(
+            Window(
+                _int(path, lineno, w, "x"),
+                _int(path, lineno, w, "y"),
+                _int(path, lineno, w, "w"),
+                _int(path, lineno, w, "h"),
+                pv,
+            )
+        )
+    return FrameDetections(
+        _int(path, lineno, obj, "t_ns"),
+        camera,
+        _int(path, lineno, obj, "window_px"),
+        _int(path, lineno, obj, "stride_px"),
+        list(classes),
+        out,
+    )
 
 
 def iter_detections(path: Path | str) -> Iterator[FrameDetections]:

@@ -29,9 +29,14 @@ class Evaluation:
     notes: list[str] = field(default_factory=list)
 
     def to_dict(self) -> dict:
-        return {"split": self.split, "excluded": self.excluded, "metrics": self.metrics,
-                "thresholded": self.thresholded, "confusion_png": str(self.confusion_png or ""),
-                "notes": self.notes}
+        return {
+            "split": self.split,
+            "excluded": self.excluded,
+            "metrics": self.metrics,
+            "thresholded": self.thresholded,
+            "confusion_png": str(self.confusion_png or ""),
+            "notes": self.notes,
+        }
 
 
 def select_test(manifest: Manifest, meta: dict) -> tuple[list[Sample], str, int]:
@@ -45,7 +50,11 @@ def select_test(manifest: Manifest, meta: dict) -> tuple[list[Sample], str, int]
             continue
         if m.get("by") == "file":
             keys = set(m.get("test_files", []))
-            return [s for s in manifest.samples if sample_key(s) in keys], "recorded split by file (random)", 0
+            return (
+                [s for s in manifest.samples if sample_key(s) in keys],
+                "recorded split by file (random)",
+                0,
+            )
         test = set(m.get("sources", {}).get("test", []))
         return [s for s in manifest.samples if s.source in test], "recorded split by source photo", 0
     rows = manifest.of_split("test").samples if manifest.has_split else manifest.samples
@@ -54,8 +63,13 @@ def select_test(manifest: Manifest, meta: dict) -> tuple[list[Sample], str, int]
     return keep, f"{how}, less sources seen in training", len(rows) - len(keep)
 
 
-def evaluate(model_path: Path | str | None, manifest_paths: list[Path], out_png: Path | str | None = None,
-             precision: str = "fp32", threads: int = 2) -> Evaluation:
+def evaluate(
+    model_path: Path | str | None,
+    manifest_paths: list[Path],
+    out_png: Path | str | None = None,
+    precision: str = "fp32",
+    threads: int = 2,
+) -> Evaluation:
     torch.set_num_threads(threads)
     model, info = load_model(model_path)
     samples: list[Sample] = []

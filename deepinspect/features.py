@@ -23,14 +23,15 @@ from deepinspect.manifest import Sample
 from deepinspect.model import FVGG
 from deepinspect.progress import progress_bar
 
-
 _BF16_TRUNKS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def bf16_trunk(model: FVGG) -> torch.nn.Sequential:
     """A bf16, channels-last copy of the frozen trunk (made once per model)."""
     if model not in _BF16_TRUNKS:
-        seq = torch.nn.Sequential(copy.deepcopy(model.norm), *copy.deepcopy(model.vgg.features[: model.split_index]))
+        seq = torch.nn.Sequential(
+            copy.deepcopy(model.norm), *copy.deepcopy(model.vgg.features[: model.split_index])
+        )
         _BF16_TRUNKS[model] = seq.to(torch.bfloat16).to(memory_format=torch.channels_last).eval()
     return _BF16_TRUNKS[model]
 
@@ -45,13 +46,30 @@ def trunk_forward(model: FVGG, x: torch.Tensor, precision: str = "fp32") -> torc
 
 
 class FeatureCache:
-    """Trunk outputs of `samples` under one model/augmentation setting, stored below `folder`."""
+    """Trunk outputs of a set of samples under one model/augmentation setting, stored below `folder`.
 
-    def __init__(self, folder: Path | str, model: FVGG, samples: list[Sample], *, input_size: int,
-                 augment: AugmentConfig, seed: int, precision: str = "bf16", dtype: str = "float16",
-                 tag: str = "set", batch: int = 64):
+    One cache covers every sample of a data set (sorted by path), so the source split and the random
+    file split of it share it; `features(variant, samples)` computes what is missing for those samples
+    and returns the memory map with their row indices. Variant v of sample i is fixed by (seed, i, v).
+    """
+
+    def __init__(
+        self,
+        folder: Path | str,
+        model: FVGG,
+        samples: list[Sample],
+        *,
+        input_size: int,
+        augment: AugmentConfig,
+        seed: int,
+        precision: str = "bf16",
+        dtype: str = "float16",
+        tag: str = "set",
+        batch: int = 64,
+    ):
         self.model = model
-        self.samples = samples
+        self.samples = sorted({str(s.path): s for s in samples}.values(), key=lambda s: str(s.path))
+        self.row = {str(s.path): i for i, s in enumerate(self.samples)}
         self.input_size = input_size
         self.augment = augment
         self.seed = seed
@@ -59,7 +77,10 @@ class FeatureCache:
         self.dtype = np.dtype(dtype)
         self.batch = batch
         ident = {
-            "samples": hashlib.sha256("\n".join(f"{s.path}|{s.label}" for s in samples).encode()).hexdigest(),
+            "samples": hashlib.sha256(
+                "\n".join(f"{s.path}|{s.label}" for s in self.samples).encode()
+            ).hexdigest(),
+            "n": len(self.samples),
             "init": getattr(model, "init_origin", "?"),
             "trunk": _trunk_digest(model),
             "input_size": input_size,
@@ -82,36 +103,51 @@ class FeatureCache:
             self._shape = tuple(f.shape[1:])
         return self._shape
 
+    def rows(self, samples: list[Sample]) -> np.ndarray:
+        try:
+            return np.array([self.row[str(s.path)] for s in samples], dtype=np.int64)
+        except KeyError as exc:
+            raise ValueError(f"{exc.args[0]} is not in this feature cache") from exc
+
     def _paths(self, variant: int) -> tuple[Path, Path]:
-        return self.folder / f"v{variant}.npy", self.folder / f"v{variant}.done"
+        return self.folder / f"v{variant}.npy", self.folder / f"v{variant}.done.npy"
 
-    def done(self, variant: int) -> int:
+    def done_mask(self, variant: int) -> np.ndarray:
         _, marker = self._paths(variant)
-        return int(marker.read_text()) if marker.is_file() else 0
+        return np.load(marker) if marker.is_file() else np.zeros(len(self.samples), bool)
 
-    def load(self, variant: int, description: str = "trunk features") -> np.ndarray:
-        """The (N, C, h, w) features of `variant`, computing what is missing first."""
+    def features(self, variant: int, samples: list[Sample], description: str = "trunk features"):
+        """(memory map (N_all, C, h, w), row of each of `samples`), computing missing rows first."""
         path, marker = self._paths(variant)
-        n = len(self.samples)
-        shape = (n, *self.feature_shape)
-        start = self.done(variant)
-        if start >= n and path.is_file():
-            return np.load(path, mmap_mode="r")
-        mode = "r+" if path.is_file() and start > 0 else "w+"
+        rows = self.rows(samples)
+        done = self.done_mask(variant)
+        todo = np.unique(rows[~done[rows]])
+        if len(todo) == 0 and path.is_file():
+            return np.load(path, mmap_mode="r"), rows
+        shape = (len(self.samples), *self.feature_shape)
+        mode = "r+" if path.is_file() else "w+"
         arr = np.lib.format.open_memmap(path, mode=mode, dtype=self.dtype, shape=shape)
         with progress_bar() as bar:
-            task = bar.add_task(f"{description} v{variant}", total=n, completed=start, info="")
-            for lo in range(start, n, self.batch):
-                hi = min(n, lo + self.batch)
-                x = np.stack([make_variant(self.samples[i].path, self.input_size, self.augment, self.seed, i, variant)
-                              for i in range(lo, hi)])
+            task = bar.add_task(f"{description} v{variant}", total=len(todo), info="")
+            for lo in range(0, len(todo), self.batch):
+                idx = todo[lo : lo + self.batch]
+                x = np.stack(
+                    [
+                        make_variant(
+                            self.samples[i].path, self.input_size, self.augment, self.seed, int(i), variant
+                        )
+                        for i in idx
+                    ]
+                )
                 f = trunk_forward(self.model, torch.from_numpy(x).permute(0, 3, 1, 2), self.precision)
-                arr[lo:hi] = f.numpy().astype(self.dtype)
+                arr[idx] = f.numpy().astype(self.dtype)
                 arr.flush()
-                marker.write_text(str(hi))
-                bar.update(task, completed=hi)
+                done[idx] = True
+                np.save(marker.with_name(marker.name + ".tmp.npy"), done)
+                marker.with_name(marker.name + ".tmp.npy").replace(marker)
+                bar.advance(task, len(idx))
         del arr
-        return np.load(path, mmap_mode="r")
+        return np.load(path, mmap_mode="r"), rows
 
 
 def _trunk_digest(model: FVGG) -> str:

@@ -19,7 +19,9 @@ from deepinspect.labels import LabelledImage, masks_from_class_ids
 from flightlog import FlightLog, LogError
 
 
-def sim_frames(log_dir: Path | str, cfg: FromSimConfig, issues: list[tuple[Path, str]]) -> Iterator[LabelledImage]:
+def sim_frames(
+    log_dir: Path | str, cfg: FromSimConfig, issues: list[tuple[Path, str]]
+) -> Iterator[LabelledImage]:
     """Labelled frames of one log (a frame whose image or label image is unreadable is skipped and listed)."""
     log = FlightLog.open(log_dir)
     labels = log.label_stream(cfg.camera)

@@ -97,7 +97,7 @@ def _fill_shape(mask: np.ndarray, shape_type: str, pts: np.ndarray, line_width_p
         (x0, y0), (x1, y1) = p[0], p[-1]
         cv2.rectangle(mask, (int(min(x0, x1)), int(min(y0, y1))), (int(max(x0, x1)), int(max(y0, y1))), 1, -1)
     elif shape_type == "circle":
-        r = int(round(float(np.linalg.norm(pts[1] - pts[0]))))
+        r = round(float(np.linalg.norm(pts[1] - pts[0])))
         cv2.circle(mask, (int(p[0][0]), int(p[0][1])), r, 1, -1)
     elif shape_type in ("linestrip", "line", "polyline"):
         cv2.polylines(mask, [p], False, 1, thickness=max(1, line_width_px))
@@ -123,8 +123,12 @@ def labelme(json_path: Path, line_width_px: int = 3) -> LabelledImage:
         if cls is None:
             continue
         try:
-            _fill_shape(masks[cls], str(s.get("shape_type") or "polygon"), np.asarray(s["points"], float),
-                        line_width_px)
+            _fill_shape(
+                masks[cls],
+                str(s.get("shape_type") or "polygon"),
+                np.asarray(s["points"], float),
+                line_width_px,
+            )
         except (KeyError, ValueError, IndexError) as exc:
             raise LabelError(json_path, f"shape {k}: {exc}") from exc
     return LabelledImage(image_path, image_path.stem, {c: m > 0 for c, m in masks.items() if m.any()})
@@ -199,7 +203,9 @@ def coco(json_path: Path, images: Path | None = None) -> Iterator[LabelledImage]
             seg = a.get("segmentation")
             if isinstance(seg, list):
                 for poly in seg:
-                    cv2.fillPoly(masks[cls], [np.round(np.asarray(poly, float).reshape(-1, 2)).astype(np.int32)], 1)
+                    cv2.fillPoly(
+                        masks[cls], [np.round(np.asarray(poly, float).reshape(-1, 2)).astype(np.int32)], 1
+                    )
             elif isinstance(seg, dict):
                 masks[cls] |= rle_decode(seg, h, w).astype(np.uint8)
         path = (folder / meta["file_name"]).resolve()

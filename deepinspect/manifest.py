@@ -65,8 +65,9 @@ class Manifest:
         return {s.source for s in self.samples}
 
     def with_splits(self, split_of_sample: list[str]) -> Manifest:
-        return Manifest([replace(s, split=sp) for s, sp in zip(self.samples, split_of_sample, strict=True)],
-                        self.classes)
+        return Manifest(
+            [replace(s, split=sp) for s, sp in zip(self.samples, split_of_sample, strict=True)], self.classes
+        )
 
     def check_classes(self, where: Path | str = "manifest") -> None:
         """Every class must have samples (an empty class is an error)."""
@@ -130,8 +131,15 @@ def _parse_row(path: Path, lineno: int, row: dict, root: Path) -> Sample:
     source = (row.get("source") or "").strip()
     if not source:
         raise ManifestError(path, f"line {lineno}: empty source")
-    return Sample(p if p.is_absolute() else root / p, label, source, width, height, split,
-                  (row.get("note") or "").strip())
+    return Sample(
+        p if p.is_absolute() else root / p,
+        label,
+        source,
+        width,
+        height,
+        split,
+        (row.get("note") or "").strip(),
+    )
 
 
 def _rel(p: Path, root: Path) -> str:
@@ -147,7 +155,7 @@ def sample_key(s: Sample) -> str:
 
 
 def manifest_hash(manifest: Manifest) -> str:
-    """sha256 (16 hex) of the samples' identity (folder/name, class, source), independent of where they lie."""
+    """sha256 (16 hex) of the samples' identity (folder/name, class, source), wherever they lie."""
     h = hashlib.sha256()
     for key in sorted(f"{sample_key(s)}|{s.label}|{s.source}" for s in manifest.samples):
         h.update(key.encode() + b"\n")

@@ -30,11 +30,13 @@ def classification_metrics(y_true: np.ndarray, y_pred: np.ndarray, classes: tupl
     labels = list(range(len(classes)))
     cm = confusion_matrix(y_true, y_pred, labels=labels)
     p, r, f, support = precision_recall_fscore_support(y_true, y_pred, labels=labels, zero_division=0)
-    per_class = {c: {"precision": float(p[i]), "recall": float(r[i]), "f1": float(f[i]), "support": int(support[i])}
-                 for i, c in enumerate(classes)}
+    per_class = {
+        c: {"precision": float(p[i]), "recall": float(r[i]), "f1": float(f[i]), "support": int(support[i])}
+        for i, c in enumerate(classes)
+    }
     present = support > 0
     return {
-        "n": int(len(y_true)),
+        "n": len(y_true),
         "accuracy": float((y_true == y_pred).mean()) if len(y_true) else float("nan"),
         "mean_class_accuracy": float(r[present].mean()) if present.any() else float("nan"),
         "per_class": per_class,
@@ -43,8 +45,9 @@ def classification_metrics(y_true: np.ndarray, y_pred: np.ndarray, classes: tupl
     }
 
 
-def calibrate_thresholds(probs: np.ndarray, y_true: np.ndarray, classes: tuple[str, ...],
-                         grid: np.ndarray | None = None) -> dict[str, float]:
+def calibrate_thresholds(
+    probs: np.ndarray, y_true: np.ndarray, classes: tuple[str, ...], grid: np.ndarray | None = None
+) -> dict[str, float]:
     """Per defect class, the threshold on its probability that maximises its F1 (one class vs the rest)."""
     grid = np.round(np.arange(0.05, 0.96, 0.05), 2) if grid is None else grid
     out = {}
@@ -80,8 +83,15 @@ def plot_confusion(metrics: dict, path: Path | str, title: str = "") -> Path:
     ax.imshow(norm, cmap="Blues", vmin=0.0, vmax=1.0)
     for i in range(len(classes)):
         for j in range(len(classes)):
-            ax.text(j, i, f"{int(cm[i, j])}\n{norm[i, j]:.1%}", ha="center", va="center",
-                    color="white" if norm[i, j] > 0.5 else "black", fontsize=8)
+            ax.text(
+                j,
+                i,
+                f"{int(cm[i, j])}\n{norm[i, j]:.1%}",
+                ha="center",
+                va="center",
+                color="white" if norm[i, j] > 0.5 else "black",
+                fontsize=8,
+            )
     ax.set_xticks(range(len(classes)), classes, rotation=20)
     ax.set_yticks(range(len(classes)), classes)
     ax.set_xlabel("predicted")

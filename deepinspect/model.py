@@ -43,7 +43,9 @@ class FVGG(nn.Module):
 
     arch = "fvgg"
 
-    def __init__(self, n_classes: int = 3, frozen_layers: int = 11, convention: InputConvention | None = None):
+    def __init__(
+        self, n_classes: int = 3, frozen_layers: int = 11, convention: InputConvention | None = None
+    ):
         super().__init__()
         if not 0 <= frozen_layers <= 13:
             raise ValueError(f"frozen_layers must be 0..13 (the convolution layers), got {frozen_layers}")
@@ -83,14 +85,15 @@ class FVGG(nn.Module):
         return {k: v for k, v in self.state_dict().items() if k in names}
 
     @classmethod
-    def from_init(cls, init: str | InitWeights = "auto", n_classes: int = 3, frozen_layers: int = 11,
-                  seed: int = 0) -> FVGG:
+    def from_init(
+        cls, init: str | InitWeights = "auto", n_classes: int = 3, frozen_layers: int = 11, seed: int = 0
+    ) -> FVGG:
         """A new FVGG with initial weights from `init` (see deepinspect.weights.resolve_init)."""
         w = resolve_init(init) if isinstance(init, str) else init
         torch.manual_seed(seed)
         model = cls(n_classes, frozen_layers, w.convention)
         sd = {("vgg." + k): v for k, v in w.state_dict.items() if not k.startswith("classifier.6")}
-        missing, unexpected = model.load_state_dict(sd, strict=False)
+        _missing, unexpected = model.load_state_dict(sd, strict=False)
         if unexpected:
             raise ValueError(f"unexpected tensors in the {w.source} weights: {unexpected[:4]}")
         model.init_source = w.source

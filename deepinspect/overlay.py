@@ -14,12 +14,15 @@ CLASS_BGR = {"no_defect": (0, 0, 0), "crack": (0, 0, 255), "spalling": (255, 160
 CELL_PX = 8
 
 
-def render_overlay(image: np.ndarray, frame: FrameDetections, thresholds: dict[str, float] | None,
-                   alpha: float = 0.45) -> np.ndarray:
+def render_overlay(
+    image: np.ndarray, frame: FrameDetections, thresholds: dict[str, float] | None, alpha: float = 0.45
+) -> np.ndarray:
     """BGR uint8 frame with defect cells tinted by class."""
     import cv2
 
-    bgr = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR) if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_RGB2BGR)
+    bgr = (
+        cv2.cvtColor(image, cv2.COLOR_GRAY2BGR) if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_RGB2BGR)
+    )
     H, W = bgr.shape[:2]
     classes = tuple(frame.classes)
     if frame.windows:
@@ -33,9 +36,12 @@ def render_overlay(image: np.ndarray, frame: FrameDetections, thresholds: dict[s
             sel = ids == c_id
             tint[sel] = CLASS_BGR.get(c, (255, 255, 255))
             weight[sel] = alpha * np.clip(mean[..., c_id][sel], 0.3, 1.0)
-        tint = cv2.resize(tint, (ids.shape[1] * CELL_PX, ids.shape[0] * CELL_PX), interpolation=cv2.INTER_NEAREST)
-        weight = cv2.resize(weight, (ids.shape[1] * CELL_PX, ids.shape[0] * CELL_PX),
-                            interpolation=cv2.INTER_NEAREST)
+        tint = cv2.resize(
+            tint, (ids.shape[1] * CELL_PX, ids.shape[0] * CELL_PX), interpolation=cv2.INTER_NEAREST
+        )
+        weight = cv2.resize(
+            weight, (ids.shape[1] * CELL_PX, ids.shape[0] * CELL_PX), interpolation=cv2.INTER_NEAREST
+        )
         tint, weight = tint[:H, :W], weight[:H, :W, None]
         bgr = (bgr * (1 - weight) + tint * weight).astype(np.uint8)
     y = 16
@@ -45,16 +51,29 @@ def render_overlay(image: np.ndarray, frame: FrameDetections, thresholds: dict[s
         cv2.rectangle(bgr, (6, y - 10), (18, y + 2), CLASS_BGR.get(c, (255, 255, 255)), -1)
         cv2.putText(bgr, c, (24, y), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
         y += 18
-    cv2.putText(bgr, f"t={frame.t_ns}  window {frame.window_px}px", (6, H - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.4,
-                (255, 255, 255), 1, cv2.LINE_AA)
+    cv2.putText(
+        bgr,
+        f"t={frame.t_ns}  window {frame.window_px}px",
+        (6, H - 8),
+        cv2.FONT_HERSHEY_SIMPLEX,
+        0.4,
+        (255, 255, 255),
+        1,
+        cv2.LINE_AA,
+    )
     return bgr
 
 
 class OverlaySink:
     """Collects overlays into a folder of PNGs or a video file (by the path's suffix)."""
 
-    def __init__(self, path: Path | str, classes: tuple[str, ...], thresholds: dict[str, float] | None,
-                 fps: float = 10.0):
+    def __init__(
+        self,
+        path: Path | str,
+        classes: tuple[str, ...],
+        thresholds: dict[str, float] | None,
+        fps: float = 10.0,
+    ):
         self.path = Path(path)
         self.classes = classes
         self.thresholds = thresholds

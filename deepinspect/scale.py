@@ -48,7 +48,9 @@ def fill_depth(depth_m: np.ndarray | None, shape: tuple[int, int], standoff_m: f
     return cv2.resize(small, (shape[1], shape[0]), interpolation=cv2.INTER_LINEAR)
 
 
-def scale_bands(depth_m: np.ndarray, focal_px: float, net_window_px: int, cfg: DetectConfig) -> list[ScaleBand]:
+def scale_bands(
+    depth_m: np.ndarray, focal_px: float, net_window_px: int, cfg: DetectConfig
+) -> list[ScaleBand]:
     """The scale bands a frame needs (each with the pixels it serves), nearest depth first."""
     s = scale_for_depth(depth_m, focal_px, cfg.window_m, net_window_px)
     s = np.clip(s, cfg.min_scale, cfg.max_scale)

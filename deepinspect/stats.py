@@ -43,8 +43,14 @@ def _summary(v: list[int]) -> dict:
     return {"min": int(np.min(v)), "median": float(np.median(v)), "max": int(np.max(v))}
 
 
-def contact_sheets(manifest: Manifest, out_dir: Path | str, per_class: int = 64, cols: int = 8,
-                   tile_px: int = 96, seed: int = 0) -> list[Path]:
+def contact_sheets(
+    manifest: Manifest,
+    out_dir: Path | str,
+    per_class: int = 64,
+    cols: int = 8,
+    tile_px: int = 96,
+    seed: int = 0,
+) -> list[Path]:
     """One PNG per class: a seeded sample of its patches, each captioned with its source."""
     import matplotlib
 
@@ -59,7 +65,10 @@ def contact_sheets(manifest: Manifest, out_dir: Path | str, per_class: int = 64,
         samples = [s for s in manifest.samples if s.label == c]
         if not samples:
             continue
-        pick = [samples[i] for i in sorted(rng.choice(len(samples), size=min(per_class, len(samples)), replace=False))]
+        pick = [
+            samples[i]
+            for i in sorted(rng.choice(len(samples), size=min(per_class, len(samples)), replace=False))
+        ]
         rows = -(-len(pick) // cols)
         fig, axes = plt.subplots(rows, cols, figsize=(cols * 1.3, rows * 1.45), dpi=100, squeeze=False)
         for ax in axes.ravel():

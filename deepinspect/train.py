@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
-import torch.nn.functional as F
+import torch.nn.functional as F  # noqa: N812 (torch convention)
 
 from deepinspect.augment import augment, load_patch
 from deepinspect.checkpoint import ModelInfo, load_model, save_model
@@ -62,16 +62,23 @@ def prepare_data(manifest_paths: list[Path], cfg: TrainConfig, resplit: bool = F
             origin = f"split by {cfg.split.by}, seed {cfg.split.seed}, fractions {list(cfg.split.fractions)}"
         leaks = sources_on_several_sides(m)
         if leaks and cfg.split.by == "source":
-            raise ValueError(f"{path}: {len(leaks)} source(s) lie in several splits, e.g. {next(iter(leaks))}; "
-                             "re-split by source (bridgescan dataset split)")
+            raise ValueError(
+                f"{path}: {len(leaks)} source(s) lie in several splits, e.g. {next(iter(leaks))}; "
+                "re-split by source (bridgescan dataset split)"
+            )
         part = m.of_split("train")
         part.check_classes(f"{path} (train split)")
         train += part.samples
         val += m.of_split("val").samples
         test += m.of_split("test").samples
-        entry = {"path": str(Path(path).resolve()), "hash": manifest_hash(m), "split": origin,
-                 "by": "file" if leaks else "source", "summary": split_summary(m),
-                 "sources": {sp: sorted(m.of_split(sp).sources()) for sp in ("train", "val", "test")}}
+        entry = {
+            "path": str(Path(path).resolve()),
+            "hash": manifest_hash(m),
+            "split": origin,
+            "by": "file" if leaks else "source",
+            "summary": split_summary(m),
+            "sources": {sp: sorted(m.of_split(sp).sources()) for sp in ("train", "val", "test")},
+        }
         if leaks:  # a file split: the sources do not say which files were held out
             entry["test_files"] = sorted(sample_key(s) for s in m.of_split("test").samples)
         meta.append(entry)
@@ -125,9 +132,17 @@ def lr_at(it: int, cfg: TrainConfig) -> float:
 
 
 def _optimizer(params, cfg: TrainConfig) -> torch.optim.Optimizer:
-    if cfg.optimizer == "adam":
-        return torch.optim.Adam(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
-    return torch.optim.SGD(params, lr=cfg.lr, momentum=cfg.momentum, weight_decay=cfg.weight_decay)
+    """SGD (momentum, weight decay) or Adam; the fused CPU kernels update FVGG's 124M trained weights
+    ~3x faster than the per-tensor loop (same arithmetic)."""
+    params = list(params)
+    kind = torch.optim.Adam if cfg.optimizer == "adam" else torch.optim.SGD
+    kw = {"lr": cfg.lr, "weight_decay": cfg.weight_decay}
+    if cfg.optimizer == "sgd":
+        kw["momentum"] = cfg.momentum
+    try:
+        return kind(params, fused=True, **kw)
+    except (RuntimeError, TypeError, ValueError):
+        return kind(params, **kw)
 
 
 def _set_lr(opt: torch.optim.Optimizer, lr: float) -> None:
@@ -151,14 +166,23 @@ def train_fvgg(data: TrainData, out: Path, cfg: TrainConfig, resume: bool = True
     train_samples = cap_per_source(data.train, cfg.max_train_per_source_class, cfg.seed)
     y_train = np.array([s.class_id for s in train_samples])
 
-    def cache(samples: list[Sample], tag: str) -> FeatureCache:
-        return FeatureCache(cache_dir, model, samples, input_size=cfg.input_size, augment=cfg.augment,
-                            seed=cfg.seed, precision=cfg.trunk_precision, dtype=cfg.cache_dtype, tag=tag)
-
-    train_cache = cache(train_samples, "train")
-    feats = [train_cache.load(v, "trunk features (train)") for v in range(cfg.cache_variants)]
-    val_f = cache(data.val, "val").load(0, "trunk features (val)") if data.val else None
-    test_f = cache(data.test, "test").load(0, "trunk features (test)") if data.test else None
+    cache = FeatureCache(
+        cache_dir,
+        model,
+        data.train + data.val + data.test,
+        input_size=cfg.input_size,
+        augment=cfg.augment,
+        seed=cfg.seed,
+        precision=cfg.trunk_precision,
+        dtype=cfg.cache_dtype,
+        tag="fvgg",
+    )
+    feats, train_rows = [], None
+    for v in range(cfg.cache_variants):
+        arr, train_rows = cache.features(v, train_samples, "trunk features (train)")
+        feats.append(arr)
+    val_f = cache.features(0, data.val, "trunk features (val)") if data.val else None
+    test_f = cache.features(0, data.test, "trunk features (test)") if data.test else None
 
     params = model.trainable_parameters()
     opt = _optimizer(params, cfg)
@@ -189,36 +213,47 @@ def train_fvgg(data: TrainData, out: Path, cfg: TrainConfig, resume: bool = True
             _set_lr(opt, lr_at(it, cfg))
             idx = sampler.batch(cfg.batch_size)
             var = variant_rng.integers(0, cfg.cache_variants, size=len(idx))
-            x = torch.from_numpy(np.stack([feats[v][i] for i, v in zip(idx, var, strict=True)]).astype(np.float32))
+            x = torch.from_numpy(
+                np.stack([feats[v][train_rows[i]] for i, v in zip(idx, var, strict=True)]).astype(np.float32)
+            )
             y = torch.from_numpy(y_train[idx])
-            logits = model.head(x)
-            loss = F.cross_entropy(logits, y)
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.head_precision == "bf16"):
+                logits = model.head(x)
+                loss = F.cross_entropy(logits.float(), y)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
             acc = float((logits.argmax(1) == y).float().mean())
-            history.append({"iteration": it + 1, "loss": float(loss), "batch_accuracy": acc, "lr": lr_at(it, cfg)})
+            history.append(
+                {"iteration": it + 1, "loss": loss.item(), "batch_accuracy": acc, "lr": lr_at(it, cfg)}
+            )
             bar.update(task, completed=it + 1, info=f"loss {_recent(history, 'loss'):.3f}")
             if (it + 1) % cfg.checkpoint_every == 0 and it + 1 < cfg.iterations:
-                torch.save({"model": model.head_state_dict(), "optimizer": opt.state_dict(),
-                            "sampler": sampler.state(), "variant_rng": variant_rng.bit_generator.state,
-                            "torch_rng": torch.get_rng_state(), "history": history, "iteration": it + 1,
-                            "config": cfg.model_dump(mode="json"), "n_train": len(train_samples)},
-                           resume_path.with_name(resume_path.name + ".tmp"))
+                torch.save(
+                    {
+                        "model": model.head_state_dict(),
+                        "optimizer": opt.state_dict(),
+                        "sampler": sampler.state(),
+                        "variant_rng": variant_rng.bit_generator.state,
+                        "torch_rng": torch.get_rng_state(),
+                        "history": history,
+                        "iteration": it + 1,
+                        "config": cfg.model_dump(mode="json"),
+                        "n_train": len(train_samples),
+                    },
+                    resume_path.with_name(resume_path.name + ".tmp"),
+                )
                 resume_path.with_name(resume_path.name + ".tmp").replace(resume_path)
     model.eval()
 
-    def head_probs(f: np.ndarray) -> np.ndarray:
-        out_p = []
-        with torch.no_grad():
-            for lo in range(0, len(f), cfg.eval_batch):
-                out_p.append(torch.softmax(model.head(torch.from_numpy(np.asarray(f[lo:lo + cfg.eval_batch],
-                                                                                   dtype=np.float32))), 1).numpy())
-        return np.concatenate(out_p) if out_p else np.zeros((0, model.n_classes))
+    def head_probs(f: tuple[np.ndarray, np.ndarray] | None) -> np.ndarray | None:
+        if f is None:
+            return None
+        arr, rows = f
+        return _head_probs(model, arr, rows, cfg.eval_batch)
 
     info = ModelInfo("fvgg", _classes(), cfg.input_size)
-    metrics, thresholds = _final_metrics(data, head_probs(val_f) if val_f is not None else None,
-                                         head_probs(test_f) if test_f is not None else None, info.classes)
+    metrics, thresholds = _final_metrics(data, head_probs(val_f), head_probs(test_f), info.classes)
     info.metrics, info.thresholds = metrics, thresholds
     info.meta = _meta(data, cfg, init_desc, history, len(train_samples))
     model.input_size = cfg.input_size
@@ -238,8 +273,9 @@ def _recent(history: list[dict], key: str, n: int = 20) -> float:
     return float(np.mean(vals)) if vals else float("nan")
 
 
-def _final_metrics(data: TrainData, p_val: np.ndarray | None, p_test: np.ndarray | None,
-                   classes: tuple[str, ...]) -> tuple[dict, dict[str, float]]:
+def _final_metrics(
+    data: TrainData, p_val: np.ndarray | None, p_test: np.ndarray | None, classes: tuple[str, ...]
+) -> tuple[dict, dict[str, float]]:
     metrics: dict = {}
     thresholds: dict[str, float] = {}
     if p_val is not None and len(p_val):
@@ -250,7 +286,9 @@ def _final_metrics(data: TrainData, p_val: np.ndarray | None, p_test: np.ndarray
         y_test = data.labels("test")
         metrics["test"] = classification_metrics(y_test, p_test.argmax(1), classes)
         if thresholds:
-            metrics["test_thresholded"] = classification_metrics(y_test, decide(p_test, classes, thresholds), classes)
+            metrics["test_thresholded"] = classification_metrics(
+                y_test, decide(p_test, classes, thresholds), classes
+            )
     return metrics, thresholds
 
 
@@ -278,32 +316,56 @@ def _load_pixels(samples: list[Sample], size: int, description: str) -> np.ndarr
     return out
 
 
-def teacher_probs(teacher_path: Path, samples: list[Sample], cfg: TrainConfig) -> np.ndarray:
-    """FVGG's probabilities for clean patches (through the shared feature cache when it has them)."""
+def teacher_probs(
+    teacher_path: Path, samples: list[Sample], cfg: TrainConfig, union: list[Sample] | None = None
+) -> np.ndarray:
+    """FVGG's probabilities for clean patches, through the shared feature cache of the data set `union`
+    (the teacher's own training data: its trunk outputs are then cached already)."""
     teacher, tinfo = load_model(teacher_path)
     if not isinstance(teacher, FVGG):
         raise ValueError(f"{teacher_path}: the teacher must be an FVGG model")
-    tcfg = TrainConfig.model_validate(tinfo.meta.get("config", {})) if tinfo.meta.get("config") else TrainConfig()
+    tcfg = (
+        TrainConfig.model_validate(tinfo.meta.get("config", {}))
+        if tinfo.meta.get("config")
+        else TrainConfig()
+    )
     teacher.init_origin = tinfo.meta.get("init", {}).get("origin", "?")
-    cache = FeatureCache(cfg.cache_dir or default_cache_dir(), teacher, samples, input_size=tinfo.input_size,
-                         augment=tcfg.augment, seed=tcfg.seed, precision=cfg.trunk_precision,
-                         dtype=cfg.cache_dtype, tag="teacher")
-    f = cache.load(0, "teacher features")
+    cache = FeatureCache(
+        cfg.cache_dir or default_cache_dir(),
+        teacher,
+        union or samples,
+        input_size=tinfo.input_size,
+        augment=tcfg.augment,
+        seed=tcfg.seed,
+        precision=cfg.trunk_precision,
+        dtype=cfg.cache_dtype,
+        tag="fvgg",
+    )
+    arr, rows = cache.features(0, samples, "teacher trunk features")
+    return _head_probs(teacher, arr, rows, cfg.eval_batch)
+
+
+def _head_probs(model: FVGG, arr: np.ndarray, rows: np.ndarray, batch: int) -> np.ndarray:
+    """Softmax of the trained layers on cached trunk features (rows of `arr`)."""
     out = []
     with torch.no_grad():
-        for lo in range(0, len(f), cfg.eval_batch):
-            x = torch.from_numpy(np.asarray(f[lo:lo + cfg.eval_batch], dtype=np.float32))
-            out.append(torch.softmax(teacher.head(x), 1).numpy())
-    return np.concatenate(out)
+        for lo in range(0, len(rows), batch):
+            x = torch.from_numpy(np.asarray(arr[np.sort(rows[lo : lo + batch])], dtype=np.float32))
+            order = np.argsort(np.argsort(rows[lo : lo + batch]))
+            out.append(torch.softmax(model.head(x), 1).numpy()[order])
+    return np.concatenate(out) if out else np.zeros((0, model.n_classes))
 
 
-def _augment_batch(pixels: np.ndarray, idx: np.ndarray, aug: AugmentConfig, rng: np.random.Generator) -> torch.Tensor:
+def _augment_batch(
+    pixels: np.ndarray, idx: np.ndarray, aug: AugmentConfig, rng: np.random.Generator
+) -> torch.Tensor:
     imgs = [augment(pixels[i].astype(np.float32) / 255.0, aug, rng) for i in idx]
     return torch.from_numpy(np.stack(imgs)).permute(0, 3, 1, 2).contiguous()
 
 
-def train_compact(data: TrainData, out: Path, cfg: TrainConfig, spec: CompactSpec | None = None,
-                  resume: bool = True) -> tuple[CompactNet, ModelInfo]:
+def train_compact(
+    data: TrainData, out: Path, cfg: TrainConfig, spec: CompactSpec | None = None, resume: bool = True
+) -> tuple[CompactNet, ModelInfo]:
     torch.manual_seed(cfg.seed)
     if cfg.init_from is not None:
         model, _ = load_model(cfg.init_from)
@@ -316,7 +378,9 @@ def train_compact(data: TrainData, out: Path, cfg: TrainConfig, spec: CompactSpe
     size = model.window_px
     x_train = _load_pixels(data.train, size, "patches (train)")
     y_train = data.labels("train")
-    soft = teacher_probs(cfg.teacher, data.train, cfg) if cfg.teacher is not None else None
+    soft = None
+    if cfg.teacher is not None:
+        soft = teacher_probs(cfg.teacher, data.train, cfg, data.train + data.val + data.test)
     opt = _optimizer(model.parameters(), cfg)
     sampler = BalancedSampler(y_train, model.n_classes, cfg.balance_classes, cfg.seed)
     aug_rng = np.random.default_rng([cfg.seed, 11])
@@ -347,19 +411,33 @@ def train_compact(data: TrainData, out: Path, cfg: TrainConfig, spec: CompactSpe
             if soft is not None:
                 # soft targets at temperature T (Hinton et al.): teacher log-probs / T, renormalised
                 t_logp = torch.log_softmax(torch.log(torch.from_numpy(soft[idx]).clamp_min(1e-6)) / T, 1)
-                kd = F.kl_div(torch.log_softmax(logits / T, 1), t_logp, log_target=True, reduction="batchmean")
+                kd = F.kl_div(
+                    torch.log_softmax(logits / T, 1), t_logp, log_target=True, reduction="batchmean"
+                )
                 loss = (1 - cfg.distill_weight) * loss + cfg.distill_weight * (T * T) * kd
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
             acc = float((logits.argmax(1) == y).float().mean())
-            history.append({"iteration": it + 1, "loss": float(loss), "batch_accuracy": acc, "lr": lr_at(it, cfg)})
+            history.append(
+                {"iteration": it + 1, "loss": loss.item(), "batch_accuracy": acc, "lr": lr_at(it, cfg)}
+            )
             bar.update(task, completed=it + 1, info=f"loss {_recent(history, 'loss'):.3f}")
             if (it + 1) % cfg.checkpoint_every == 0 and it + 1 < cfg.iterations:
-                torch.save({"model": model.state_dict(), "optimizer": opt.state_dict(), "sampler": sampler.state(),
-                            "aug_rng": aug_rng.bit_generator.state, "torch_rng": torch.get_rng_state(),
-                            "history": history, "iteration": it + 1, "config": cfg.model_dump(mode="json"),
-                            "n_train": len(y_train)}, resume_path.with_name(resume_path.name + ".tmp"))
+                torch.save(
+                    {
+                        "model": model.state_dict(),
+                        "optimizer": opt.state_dict(),
+                        "sampler": sampler.state(),
+                        "aug_rng": aug_rng.bit_generator.state,
+                        "torch_rng": torch.get_rng_state(),
+                        "history": history,
+                        "iteration": it + 1,
+                        "config": cfg.model_dump(mode="json"),
+                        "n_train": len(y_train),
+                    },
+                    resume_path.with_name(resume_path.name + ".tmp"),
+                )
                 resume_path.with_name(resume_path.name + ".tmp").replace(resume_path)
     model.eval()
     p_val = predict_patches(model, data.val, size, cfg.eval_batch) if data.val else None
@@ -375,8 +453,14 @@ def train_compact(data: TrainData, out: Path, cfg: TrainConfig, spec: CompactSpe
     return model, info
 
 
-def predict_patches(model: FVGG | CompactNet, samples: list[Sample], size: int, batch: int = 128,
-                    precision: str = "fp32", description: str = "predict") -> np.ndarray:
+def predict_patches(
+    model: FVGG | CompactNet,
+    samples: list[Sample],
+    size: int,
+    batch: int = 128,
+    precision: str = "fp32",
+    description: str = "predict",
+) -> np.ndarray:
     """(N, C) probabilities of clean patches resized to `size`."""
     from deepinspect.features import trunk_forward
 
@@ -384,7 +468,7 @@ def predict_patches(model: FVGG | CompactNet, samples: list[Sample], size: int, 
     with progress_bar() as bar:
         task = bar.add_task(description, total=len(samples), info="")
         for lo in range(0, len(samples), batch):
-            x = torch.from_numpy(np.stack([load_patch(s.path, size) for s in samples[lo:lo + batch]]))
+            x = torch.from_numpy(np.stack([load_patch(s.path, size) for s in samples[lo : lo + batch]]))
             x = x.permute(0, 3, 1, 2).contiguous()
             with torch.no_grad():
                 if isinstance(model, FVGG):
@@ -396,8 +480,15 @@ def predict_patches(model: FVGG | CompactNet, samples: list[Sample], size: int, 
     return np.concatenate(out) if out else np.zeros((0, model.n_classes))
 
 
-def train(manifest_paths: list[Path], out: Path, cfg: TrainConfig, *, resplit: bool = False,
-          resume: bool = True, spec: CompactSpec | None = None):
+def train(
+    manifest_paths: list[Path],
+    out: Path,
+    cfg: TrainConfig,
+    *,
+    resplit: bool = False,
+    resume: bool = True,
+    spec: CompactSpec | None = None,
+):
     """Train the configured architecture; returns (model, ModelInfo)."""
     torch.set_num_threads(cfg.threads)
     data = prepare_data([Path(p) for p in manifest_paths], cfg, resplit=resplit)

@@ -28,7 +28,9 @@ class MultiViewVote:
     def add(self, key: Hashable, probs, weight: float = 1.0) -> None:
         p = np.asarray(probs, dtype=np.float64)
         if p.shape != (len(self.classes),) or not np.all(np.isfinite(p)):
-            raise ValueError(f"place {key!r}: probabilities must be {len(self.classes)} finite numbers, got {probs}")
+            raise ValueError(
+                f"place {key!r}: probabilities must be {len(self.classes)} finite numbers, got {probs}"
+            )
         if weight <= 0:
             return
         if key not in self._sum:
@@ -85,7 +87,9 @@ def image_vote(frame: FrameDetections, shape: tuple[int, int], cell_px: int = 8)
         return acc / n[..., None]
 
 
-def label_map(mean_probs: np.ndarray, classes: tuple[str, ...], thresholds: dict[str, float] | None) -> np.ndarray:
+def label_map(
+    mean_probs: np.ndarray, classes: tuple[str, ...], thresholds: dict[str, float] | None
+) -> np.ndarray:
     """Class ids (-1 where no window voted) from an `image_vote` map."""
     flat = mean_probs.reshape(-1, mean_probs.shape[-1])
     ok = np.all(np.isfinite(flat), axis=1)

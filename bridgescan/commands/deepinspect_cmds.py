@@ -9,8 +9,10 @@ from typing import Annotated
 
 import typer
 
-dataset_app = typer.Typer(help="CSSC-style data sets: import, build by the paper's rule, from-sim, split, stats, "
-                               "contact sheets.", no_args_is_help=True)
+dataset_app = typer.Typer(
+    help="CSSC-style data sets: import, build by the paper's rule, from-sim, split, stats, contact sheets.",
+    no_args_is_help=True,
+)
 
 
 def _fail(exc: Exception) -> None:
@@ -36,7 +38,9 @@ def dataset_import(
     root: Annotated[Path, typer.Argument(help="folder with one sub-folder per class (CSSC patches100)")],
     out: Annotated[Path, typer.Option("--out", "-o", help="manifest CSV to write")],
     config: Annotated[Path | None, typer.Option(help="ImportConfig YAML")] = None,
-    mismatched_prefix: Annotated[str | None, typer.Option(help="keep|drop names whose prefix disagrees")] = None,
+    mismatched_prefix: Annotated[
+        str | None, typer.Option(help="keep|drop names whose prefix disagrees")
+    ] = None,
     unnumbered_block: Annotated[int | None, typer.Option(help="five-digit names per pseudo-source")] = None,
     verify: Annotated[bool, typer.Option(help="decode every image to find corrupt ones")] = True,
 ) -> None:
@@ -45,14 +49,21 @@ def dataset_import(
     from deepinspect.dataset_import import import_folders
 
     try:
-        cfg = load_config(ImportConfig, config, mismatched_prefix=mismatched_prefix,
-                          unnumbered_block=unnumbered_block, verify_images=verify)
+        cfg = load_config(
+            ImportConfig,
+            config,
+            mismatched_prefix=mismatched_prefix,
+            unnumbered_block=unnumbered_block,
+            verify_images=verify,
+        )
         res = import_folders(root, cfg)
     except ValueError as exc:
         _fail(exc)
     res.manifest.write(out)
-    typer.echo(f"{out}: {len(res.manifest)} patches, {len(res.manifest.sources())} sources, "
-               f"{dict(res.manifest.counts())}")
+    typer.echo(
+        f"{out}: {len(res.manifest)} patches, {len(res.manifest.sources())} sources, "
+        f"{dict(res.manifest.counts())}"
+    )
     for note, n in sorted(res.notes.items()):
         typer.echo(f"  names read as {note}: {n}")
     _print_skipped(res.skipped, out)
@@ -62,7 +73,9 @@ def dataset_import(
 def dataset_build(
     out: Annotated[Path, typer.Option("--out", "-o", help="folder for the sub-images and manifest.csv")],
     images: Annotated[Path | None, typer.Option(help="folder of full images (with --masks)")] = None,
-    masks: Annotated[Path | None, typer.Option(help="masks: <class>/<stem>.png or class-id <stem>.png")] = None,
+    masks: Annotated[
+        Path | None, typer.Option(help="masks: <class>/<stem>.png or class-id <stem>.png")
+    ] = None,
     labelme: Annotated[Path | None, typer.Option(help="folder of LabelMe JSON files")] = None,
     coco: Annotated[Path | None, typer.Option(help="COCO instances JSON")] = None,
     coco_images: Annotated[Path | None, typer.Option(help="image folder of the COCO file")] = None,
@@ -121,8 +134,9 @@ def dataset_from_sim(
 @dataset_app.command("split")
 def dataset_split(
     manifest: Annotated[Path, typer.Argument(help="manifest CSV")],
-    out: Annotated[Path | None, typer.Option("--out", "-o", help="manifest with a split column (default: in place)")]
-    = None,
+    out: Annotated[
+        Path | None, typer.Option("--out", "-o", help="manifest with a split column (default: in place)")
+    ] = None,
     by: Annotated[str, typer.Option(help="source (photo) or file (random, paper-style)")] = "source",
     seed: Annotated[int, typer.Option()] = 0,
     fractions: Annotated[str, typer.Option(help="train,val,test")] = "0.7,0.1,0.2",
@@ -169,7 +183,9 @@ def dataset_stats_cmd(
         t.add_column(col)
     for c, n in st["classes"].items():
         pps = st["patches_per_source"][c]
-        t.add_row(c, str(n), str(st["sources_per_class"][c]), f"{pps['min']} / {pps['median']:g} / {pps['max']}")
+        t.add_row(
+            c, str(n), str(st["sources_per_class"][c]), f"{pps['min']} / {pps['median']:g} / {pps['max']}"
+        )
     console = Console()
     console.print(t)
     console.print(f"splits: {st['splits']}")
@@ -207,9 +223,12 @@ def train_cmd(
     batch_size: Annotated[int | None, typer.Option()] = None,
     lr: Annotated[float | None, typer.Option()] = None,
     seed: Annotated[int | None, typer.Option()] = None,
-    split_by: Annotated[str | None, typer.Option(help="re-split by source or file (random, paper-style)")] = None,
-    teacher: Annotated[Path | None, typer.Option(help="FVGG model whose soft targets the compact model learns")]
-    = None,
+    split_by: Annotated[
+        str | None, typer.Option(help="re-split by source or file (random, paper-style)")
+    ] = None,
+    teacher: Annotated[
+        Path | None, typer.Option(help="FVGG model whose soft targets the compact model learns")
+    ] = None,
     init_from: Annotated[Path | None, typer.Option(help="model file to fine-tune")] = None,
     cache_dir: Annotated[Path | None, typer.Option(help="trunk feature cache folder")] = None,
     resume: Annotated[bool, typer.Option(help="continue from <out>.resume.pt")] = True,
@@ -219,24 +238,38 @@ def train_cmd(
     from deepinspect.train import train
 
     try:
-        cfg = load_config(TrainConfig, config, arch=arch, init=init, iterations=iterations, batch_size=batch_size,
-                          lr=lr, seed=seed, teacher=teacher, init_from=init_from, cache_dir=cache_dir)
+        cfg = load_config(
+            TrainConfig,
+            config,
+            arch=arch,
+            init=init,
+            iterations=iterations,
+            batch_size=batch_size,
+            lr=lr,
+            seed=seed,
+            teacher=teacher,
+            init_from=init_from,
+            cache_dir=cache_dir,
+        )
         if split_by is not None:
             cfg = cfg.model_copy(update={"split": cfg.split.model_copy(update={"by": split_by})})
         _, info = train(data, out, cfg, resplit=split_by is not None, resume=resume)
     except (ValueError, FileNotFoundError) as exc:
         _fail(exc)
     test = info.metrics.get("test", {})
-    typer.echo(f"{out}: {info.arch}, test accuracy {test.get('accuracy', float('nan')):.2%}, mean class accuracy "
-               f"{test.get('mean_class_accuracy', float('nan')):.2%}, thresholds {info.thresholds}")
+    typer.echo(
+        f"{out}: {info.arch}, test accuracy {test.get('accuracy', float('nan')):.2%}, mean class accuracy "
+        f"{test.get('mean_class_accuracy', float('nan')):.2%}, thresholds {info.thresholds}"
+    )
 
 
 def evaluate_cmd(
     model: Annotated[Path, typer.Option("--model", "-m", help="model file")],
     data: Annotated[list[Path], typer.Option("--data", "-d", help="manifest CSV")],
     as_json: Annotated[bool, typer.Option("--json", help="print JSON")] = False,
-    confusion: Annotated[Path | None, typer.Option(help="confusion matrix PNG (default: <model>.confusion.png)")]
-    = None,
+    confusion: Annotated[
+        Path | None, typer.Option(help="confusion matrix PNG (default: <model>.confusion.png)")
+    ] = None,
     precision: Annotated[str, typer.Option(help="fp32 | bf16 (FVGG trunk)")] = "fp32",
 ) -> None:
     """Accuracy, per-class precision/recall/F1 and the confusion matrix on the model's test split."""
@@ -253,8 +286,10 @@ def evaluate_cmd(
     typer.echo(f"{model} on {m['n']} test patches ({ev.split}; {ev.excluded} excluded)")
     typer.echo(f"  accuracy {m['accuracy']:.2%}, mean class accuracy {m['mean_class_accuracy']:.2%}")
     for c, row in m["per_class"].items():
-        typer.echo(f"  {c:10s} precision {row['precision']:.3f} recall {row['recall']:.3f} f1 {row['f1']:.3f} "
-                   f"(n={row['support']})")
+        typer.echo(
+            f"  {c:10s} precision {row['precision']:.3f} recall {row['recall']:.3f} f1 {row['f1']:.3f} "
+            f"(n={row['support']})"
+        )
     typer.echo(f"  with the calibrated thresholds: accuracy {ev.thresholded['accuracy']:.2%}")
     typer.echo(f"  confusion matrix: {ev.confusion_png}")
 
@@ -262,8 +297,9 @@ def evaluate_cmd(
 def detect_cmd(
     log_dir: Annotated[Path, typer.Argument(help="flight log folder (EuRoC/ASL)")],
     out: Annotated[Path, typer.Option("--out", "-o", help="detections JSON lines")],
-    model: Annotated[Path | None, typer.Option("--model", "-m", help="model file (default: the shipped one)")]
-    = None,
+    model: Annotated[
+        Path | None, typer.Option("--model", "-m", help="model file (default: the shipped one)")
+    ] = None,
     overlay: Annotated[Path | None, typer.Option(help="overlay PNG folder, or a .mp4/.avi video")] = None,
     config: Annotated[Path | None, typer.Option(help="DetectConfig YAML")] = None,
     depth: Annotated[str | None, typer.Option(help="auto | groundtruth | stereo | standoff")] = None,
@@ -281,14 +317,23 @@ def detect_cmd(
 
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     try:
-        cfg = load_config(DetectConfig, config, depth=depth, standoff_m=standoff_m, window_m=window_m,
-                          frame_step=frame_step, camera=camera)
+        cfg = load_config(
+            DetectConfig,
+            config,
+            depth=depth,
+            standoff_m=standoff_m,
+            window_m=window_m,
+            frame_step=frame_step,
+            camera=camera,
+        )
         summary = detect_log(log_dir, out, model, cfg, overlay)
     except (ValueError, LogError, FileNotFoundError) as exc:
         _fail(exc)
     typer.echo(f"model: {summary.model}")
-    typer.echo(f"{out}: {summary.frames} frames, {summary.windows} windows, defect windows "
-               f"{summary.defect_windows}, depth from {summary.depth_mode}")
+    typer.echo(
+        f"{out}: {summary.frames} frames, {summary.windows} windows, defect windows "
+        f"{summary.defect_windows}, depth from {summary.depth_mode}"
+    )
     if summary.overlay:
         typer.echo(f"overlay: {summary.overlay}")
     for s in summary.skipped[:5]:

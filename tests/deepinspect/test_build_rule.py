@@ -28,7 +28,9 @@ K100, K130 = 0.04, 0.06
     ],
 )
 def test_rule_cases(count, total, k, expected):
-    assert rule_label({"crack": count, "spalling": 0}, {"crack": total, "spalling": 0}, k, 100 * 100) == expected
+    assert (
+        rule_label({"crack": count, "spalling": 0}, {"crack": total, "spalling": 0}, k, 100 * 100) == expected
+    )
 
 
 def test_rule_other_class_pixels_make_a_cut_not_negative():
@@ -64,8 +66,12 @@ def test_cut_image_follows_the_rule_for_every_cut():
     n_total = int(mask.sum())
     assert tally["positive"] > 0 and tally["negative"] > 0 and tally["dropped"] > 0
     for c in cuts:
-        n = int(integral[c.y + c.size, c.x + c.size] - integral[c.y, c.x + c.size] - integral[c.y + c.size, c.x]
-                + integral[c.y, c.x])
+        n = int(
+            integral[c.y + c.size, c.x + c.size]
+            - integral[c.y, c.x + c.size]
+            - integral[c.y + c.size, c.x]
+            + integral[c.y, c.x]
+        )
         k = K100 if c.size == 100 else K130
         if c.label == "crack":
             assert n >= k * n_total
@@ -78,8 +84,10 @@ def test_cut_image_follows_the_rule_for_every_cut():
 def test_build_writes_patches_and_removes_duplicates(tmp_path):
     img, mask = _crack_image()
     flat = np.full((300, 400, 3), 200, np.uint8)  # every cut of a flat image has the same pixels
-    items = [LabelledImage(tmp_path / "a.png", "a", {"crack": mask}, image=img),
-             LabelledImage(tmp_path / "flat.png", "flat", {}, image=flat)]
+    items = [
+        LabelledImage(tmp_path / "a.png", "a", {"crack": mask}, image=img),
+        LabelledImage(tmp_path / "flat.png", "flat", {}, image=flat),
+    ]
     res = build_subimages(items, tmp_path / "out", BuildConfig(cuts_per_image=100, seed=0))
     assert res.counts["duplicate_pixels"] > 0
     m = res.manifest
@@ -104,15 +112,25 @@ def test_png_labelme_and_coco_give_the_same_mask(tmp_path):
     cv2.imwrite(str(tmp_path / "masks" / "spalling" / "p1.png"), ref * 255)
     [a] = list(png_masks(tmp_path / "img", tmp_path / "masks"))
     # LabelMe
-    lm = {"imagePath": "img/p1.png", "imageHeight": 200, "imageWidth": 240,
-          "shapes": [{"label": "Spalling", "points": poly, "shape_type": "polygon"},
-                     {"label": "graffiti", "points": [[0, 0], [5, 5]], "shape_type": "rectangle"}]}
+    lm = {
+        "imagePath": "img/p1.png",
+        "imageHeight": 200,
+        "imageWidth": 240,
+        "shapes": [
+            {"label": "Spalling", "points": poly, "shape_type": "polygon"},
+            {"label": "graffiti", "points": [[0, 0], [5, 5]], "shape_type": "rectangle"},
+        ],
+    }
     (tmp_path / "p1.json").write_text(json.dumps(lm))
     b = labelme(tmp_path / "p1.json")
     # COCO
-    cc = {"images": [{"id": 7, "file_name": "p1.png", "height": 200, "width": 240}],
-          "categories": [{"id": 1, "name": "spall"}],
-          "annotations": [{"id": 1, "image_id": 7, "category_id": 1, "segmentation": [sum(poly, [])]}]}
+    cc = {
+        "images": [{"id": 7, "file_name": "p1.png", "height": 200, "width": 240}],
+        "categories": [{"id": 1, "name": "spall"}],
+        "annotations": [
+            {"id": 1, "image_id": 7, "category_id": 1, "segmentation": [[v for pt in poly for v in pt]]}
+        ],
+    }
     (tmp_path / "coco.json").write_text(json.dumps(cc))
     [c] = list(coco(tmp_path / "coco.json", tmp_path / "img"))
     for item in (a, b, c):

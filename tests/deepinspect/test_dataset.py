@@ -38,10 +38,18 @@ def test_cssc_names_and_deviations():
     assert source_of("crack_negative", "nonAccept123046", "no_defect", cfg) == ("crack:123", "")
     # crack and spalling photos are numbered separately
     assert source_of("spalling_negative", "nonAccept123046", "no_defect", cfg)[0] == "spalling:123"
-    assert source_of("spalling_negative", "nonAccept00051", "no_defect", cfg) == ("spalling:u0001", "five_digit")
-    assert source_of("spalling_negative", "accept109004", "no_defect", cfg) == ("spalling:109", "prefix_mismatch")
-    assert source_of("spalling_negative", "accept109004", "no_defect",
-                     ImportConfig(mismatched_prefix="drop"))[0] is None
+    assert source_of("spalling_negative", "nonAccept00051", "no_defect", cfg) == (
+        "spalling:u0001",
+        "five_digit",
+    )
+    assert source_of("spalling_negative", "accept109004", "no_defect", cfg) == (
+        "spalling:109",
+        "prefix_mismatch",
+    )
+    assert (
+        source_of("spalling_negative", "accept109004", "no_defect", ImportConfig(mismatched_prefix="drop"))[0]
+        is None
+    )
     assert source_of("crack", "IMG_0001", "crack", cfg) == ("crack:IMG_0001", "own_source")
     rx = ImportConfig(source_regex=r"^(?P<source>.+)_p\d+$")
     assert source_of("crack", "bridge7_p12", "crack", rx) == ("crack:bridge7", "")
@@ -76,7 +84,9 @@ def test_empty_class_is_an_error(tmp_path):
 
 def test_malformed_manifest_names_file_and_line(tmp_path):
     p = tmp_path / "m.csv"
-    p.write_text("path,class,source,width,height\na.jpg,crack,crack:001,100,100\nb.jpg,rust,crack:001,100,100\n")
+    p.write_text(
+        "path,class,source,width,height\na.jpg,crack,crack:001,100,100\nb.jpg,rust,crack:001,100,100\n"
+    )
     with pytest.raises(ManifestError, match=r"m\.csv: line 3: class 'rust'"):
         Manifest.read(p)
     p.write_text("path,class\na.jpg,crack\n")
