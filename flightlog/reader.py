@@ -186,21 +186,27 @@ class FlightLog:
                 self.issues.add(kind, path, f"{name} frame time does not increase; skipped", t)
                 continue
             if fname not in present:
-                self.issues.add("missing_image", folder / "data" / fname, f"{name} image listed but missing", t)
+                self.issues.add(
+                    "missing_image", folder / "data" / fname, f"{name} image listed but missing", t
+                )
                 continue
             t_list.append(t)
             files.append(fname)
             last = t
         return ImageStream(name, folder, np.asarray(t_list, dtype=np.int64), files)
 
-    def stereo_pairs(self, left: str = "cam0", right: str = "cam1", tolerance_ns: int = 1_000_000) -> list[StereoPair]:
+    def stereo_pairs(
+        self, left: str = "cam0", right: str = "cam1", tolerance_ns: int = 1_000_000
+    ) -> list[StereoPair]:
         """Frames present in both cameras (EuRoC cameras share timestamps)."""
         ls, rs = self.images(left), self.images(right)
         pairs = []
         for i, t in enumerate(ls.t_ns):
             j = rs.index_of(int(t), tolerance_ns)
             if j is None:
-                self.issues.add("unpaired_frame", ls.path(i), f"no {right} image for this {left} frame", int(t))
+                self.issues.add(
+                    "unpaired_frame", ls.path(i), f"no {right} image for this {left} frame", int(t)
+                )
                 continue
             pairs.append(StereoPair(int(t), ls.path(i), rs.path(j)))
         return pairs

@@ -95,7 +95,9 @@ def read_named_table(path: Path, issues: IssueList) -> dict[str, np.ndarray]:
     table: dict[str, np.ndarray] = {}
     for name, col in zip(header, columns, strict=True):
         try:
-            arr = np.asarray(col, dtype=np.int64) if name == "timestamp" else np.asarray(col, dtype=np.float64)
+            arr = (
+                np.asarray(col, dtype=np.int64) if name == "timestamp" else np.asarray(col, dtype=np.float64)
+            )
         except ValueError:
             arr = np.asarray(col, dtype=object)
         table[name] = arr

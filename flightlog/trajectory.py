@@ -60,7 +60,9 @@ class Trajectory:
         return self.t_ns.astype(np.float64) * 1e-9
 
     def path_length_m(self) -> float:
-        return float(np.linalg.norm(np.diff(self.p_world_body, axis=0), axis=1).sum()) if len(self) > 1 else 0.0
+        return (
+            float(np.linalg.norm(np.diff(self.p_world_body, axis=0), axis=1).sum()) if len(self) > 1 else 0.0
+        )
 
     def interpolate(self, t_ns: np.ndarray) -> Trajectory:
         """Poses at `t_ns` (linear in position, slerp in rotation); times must lie within the span."""
@@ -127,7 +129,9 @@ def read_tum(path: Path | str) -> Trajectory:
             continue
         parts = line.replace(",", " ").split()
         if len(parts) != 8:
-            raise LogError(path, f"line {lineno}: expected 8 values (t tx ty tz qx qy qz qw), got {len(parts)}")
+            raise LogError(
+                path, f"line {lineno}: expected 8 values (t tx ty tz qx qy qz qw), got {len(parts)}"
+            )
         try:
             vals = [float(v) for v in parts[1:]]
             t_ns = _parse_seconds_to_ns(parts[0])

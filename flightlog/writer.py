@@ -153,16 +153,24 @@ class FlightLogWriter:
             _write_image_atomic(self.mav0 / cam / "data" / fname, np.asarray(img, dtype=np.uint8), self._png)
         for cam, depth in (depth_m or {}).items():
             name = "depth" + cam.removeprefix("cam")
-            self._ensure_extra(name, {"sensor_type": "depth", "camera": cam, "depth_scale_per_m": self.depth_scale_per_m,
-                                      "comment": "z-depth along the optical axis; 0 = no surface or out of range"})
+            self._ensure_extra(
+                name,
+                {
+                    "sensor_type": "depth",
+                    "camera": cam,
+                    "depth_scale_per_m": self.depth_scale_per_m,
+                    "comment": "z-depth along the optical axis; 0 = no surface or out of range",
+                },
+            )
             counts = np.clip(np.round(np.nan_to_num(depth, nan=0.0) * self.depth_scale_per_m), 0, 65535)
             counts[np.asarray(depth) * self.depth_scale_per_m > 65535] = 0
             _write_image_atomic(self.mav0 / name / "data" / fname, counts.astype(np.uint16), self._png)
             self._appender(name, IMAGE_HEADER).row([t_ns, fname])
         for cam, lab in (labels or {}).items():
             name = "label" + cam.removeprefix("cam")
-            self._ensure_extra(name, {"sensor_type": "labels", "camera": cam,
-                                      "classes": ["no_defect", "crack", "spalling"]})
+            self._ensure_extra(
+                name, {"sensor_type": "labels", "camera": cam, "classes": ["no_defect", "crack", "spalling"]}
+            )
             _write_image_atomic(self.mav0 / name / "data" / fname, np.asarray(lab, dtype=np.uint8), self._png)
             self._appender(name, IMAGE_HEADER).row([t_ns, fname])
         # Camera rows last: a frame is listed only once all its files are in place.
@@ -186,12 +194,22 @@ class FlightLogWriter:
     ) -> None:
         """One EuRoC ground-truth row; q_world_body is (w, x, y, z)."""
         w = self._appender("state_groundtruth_estimate0", GROUNDTRUTH_HEADER)
-        w.row([int(t_ns), *map(float, p_world_body), *map(float, q_world_body), *map(float, v_world),
-               *map(float, gyro_bias), *map(float, accel_bias)])
+        w.row(
+            [
+                int(t_ns),
+                *map(float, p_world_body),
+                *map(float, q_world_body),
+                *map(float, v_world),
+                *map(float, gyro_bias),
+                *map(float, accel_bias),
+            ]
+        )
 
     def write_gimbal(self, t_ns: int, roll_rad: float, pitch_rad: float, yaw_rad: float) -> None:
         """Sensor-head angles relative to the vehicle body (pitch positive up, yaw counter-clockwise)."""
-        self._appender("gimbal0", GIMBAL_HEADER).row([int(t_ns), float(roll_rad), float(pitch_rad), float(yaw_rad)])
+        self._appender("gimbal0", GIMBAL_HEADER).row(
+            [int(t_ns), float(roll_rad), float(pitch_rad), float(yaw_rad)]
+        )
 
     def write_telemetry(self, record: TelemetryRecord) -> None:
         self._appender("telemetry", TELEMETRY_HEADER).row(list(asdict(record).values()))

@@ -79,7 +79,9 @@ def fingerprint(stage: Stage) -> str:
 class StageRunner:
     """Runs stages in order, skipping those whose fingerprint is unchanged."""
 
-    def __init__(self, out_dir: Path, *, force: Sequence[str] = (), on_event: Callable[[str], None] | None = None):
+    def __init__(
+        self, out_dir: Path, *, force: Sequence[str] = (), on_event: Callable[[str], None] | None = None
+    ):
         self.out_dir = Path(out_dir)
         self.state_dir = self.out_dir / ".stages"
         self.force = set(force)
@@ -126,7 +128,13 @@ class StageRunner:
         seconds = time.perf_counter() - t0
         self.state_dir.mkdir(parents=True, exist_ok=True)
         self._state_path(stage.name).write_text(
-            json.dumps({"fingerprint": fingerprint(stage), "seconds": seconds, "outputs": [str(p) for p in stage.outputs]})
+            json.dumps(
+                {
+                    "fingerprint": fingerprint(stage),
+                    "seconds": seconds,
+                    "outputs": [str(p) for p in stage.outputs],
+                }
+            )
         )
         result = StageResult(stage.name, "ran", seconds)
         self.results.append(result)

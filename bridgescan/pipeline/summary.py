@@ -1,0 +1,71 @@
+"""The tables printed at the end of a run: stage times, and results against ground truth."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from pathlib import Path
+
+from rich.table import Table
+
+from bridgescan.pipeline.stages import StageResult
+
+
+def stage_table(results: Sequence[StageResult]) -> Table:
+    table = Table(title="stages")
+    table.add_column("stage")
+    table.add_column("status")
+    table.add_column("time", justify="right")
+    for r in results:
+        table.add_row(r.name, r.status, f"{r.seconds:.1f} s")
+    table.add_row("total", "", f"{sum(r.seconds for r in results):.1f} s")
+    return table
+
+
+def _pct(v: float | None) -> str:
+    return "-" if v is None else f"{100 * v:.0f} %"
+
+
+def _mm(v: float | None) -> str:
+    return "-" if v is None else f"{1000 * v:.0f} mm"
+
+
+def results_table(evaluation: Path, registration: Path) -> Table | None:
+    """Defects found against ground truth, and trajectory errors, when the log has ground truth."""
+    if not registration.is_file():
+        return None
+    reg = json.loads(registration.read_text())
+    ev = json.loads(evaluation.read_text()) if evaluation.is_file() else {}
+    table = Table(title="results")
+    table.add_column("what")
+    table.add_column("value", justify="right")
+    kinds = {"spalling": 0, "crack": 0}
+    for d in reg.get("defects", []):
+        kinds[d["class"]] = kinds.get(d["class"], 0) + 1
+    table.add_row("defect regions", ", ".join(f"{n} {k}" for k, n in kinds.items()))
+    defects = ev.get("defects") or reg.get("evaluation")
+    if defects:
+        for kind in ("spalling", "crack"):
+            s = defects.get(kind) or {}
+            if s.get("in_scope"):
+                table.add_row(
+                    f"{kind} found / in view", f"{s['found']} / {s['in_scope']} ({_pct(s['recall'])})"
+                )
+                table.add_row(f"{kind} position error (median)", _mm(s.get("position_error_m_median")))
+        s = defects.get("spalling") or {}
+        for key, label in (
+            ("area_rel_error_median", "spall area error"),
+            ("max_depth_rel_error_median", "spall depth error"),
+            ("volume_rel_error_median", "spall volume error"),
+        ):
+            if s.get(key) is not None:
+                table.add_row(f"{label} (median)", _pct(abs(s[key])))
+        table.add_row("false regions per 10 m²", f"{defects.get('false_per_10m2', 0.0):.2f}")
+    for name in ("vio", "slam"):
+        if name in ev:
+            e = ev[name]
+            table.add_row(
+                f"ATE {name.upper()}",
+                f"{e['ape_rmse_m']:.3f} m ({e['ape_rmse_pct']:.2f} % of {e['distance_m']:.0f} m)",
+            )
+    return table
