@@ -62,12 +62,11 @@ class ImageStream:
     def index_of(self, t_ns: int, tolerance_ns: int = 0) -> int | None:
         """Index of the image at `t_ns` (within the tolerance), or None."""
         i = int(np.searchsorted(self.t_ns, t_ns))
-        best = None
-        for j in (i - 1, i):
-            if 0 <= j < len(self.t_ns) and abs(int(self.t_ns[j]) - t_ns) <= tolerance_ns:
-                if best is None or abs(int(self.t_ns[j]) - t_ns) < abs(int(self.t_ns[best]) - t_ns):
-                    best = j
-        return best
+        near = [j for j in (i - 1, i) if 0 <= j < len(self.t_ns)]
+        if not near:
+            return None
+        best = min(near, key=lambda j: abs(int(self.t_ns[j]) - t_ns))
+        return best if abs(int(self.t_ns[best]) - t_ns) <= tolerance_ns else None
 
     def read(self, i: int) -> np.ndarray:
         return read_gray(self.path(i))

@@ -110,7 +110,7 @@ def write_tum(path: Path | str, traj: Trajectory) -> None:
 def _parse_seconds_to_ns(text: str) -> int:
     """Exact ns from a decimal seconds string (avoids float rounding of 1e18-scale values)."""
     if "e" in text.lower():
-        return int(round(float(text) * 1e9))
+        return round(float(text) * 1e9)
     whole, _, frac = text.partition(".")
     frac = (frac + "000000000")[:9]
     sign = -1 if whole.startswith("-") else 1

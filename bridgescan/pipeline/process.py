@@ -242,7 +242,6 @@ def _run_review(out: Outputs) -> None:
 
 def _run_report(out: Outputs) -> None:
     from bridgescan.report import write_report
-
     from bridgescan.review import load_outputs
 
     write_report(load_outputs(out.root))
