@@ -222,43 +222,48 @@ def print_table(rows: list[dict]) -> None:
 
 
 def plot(all_results: dict, out_png: Path) -> None:
+    """Top: trajectories (x-y) after SE(3) alignment; bottom: position error over time (log scale)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    import vio
+    from evo.core import sync
 
     n = len(all_results)
-    fig, axes = plt.subplots(1, n, figsize=(5.5 * n, 5), squeeze=False)
-    for ax, (name, (results, gt)) in zip(axes[0], all_results.items(), strict=True):
-        if gt is not None:
-            ax.plot(gt.p_world_body[:, 0], gt.p_world_body[:, 1], "k-", lw=2, label="ground truth")
+    fig, axes = plt.subplots(2, n, figsize=(5.5 * n, 9), squeeze=False)
+    for col, (name, (results, gt)) in enumerate(all_results.items()):
+        ax, ax_err = axes[0, col], axes[1, col]
+        t0 = None
         for variant, res in results.items():
-            if len(res) < 2:
+            if len(res) < 2 or gt is None:
                 continue
             traj = res.trajectory()
-            if gt is not None:
-                from evo.core import sync
-
-                ref, est = sync.associate_trajectories(gt.to_evo(), traj.to_evo(), max_diff=0.01)
-                est.align(ref)
-                xy = est.positions_xyz[:, :2]
-            else:
-                xy = traj.p_world_body[:, :2]
-            span = np.ptp(gt.p_world_body[:, :2], axis=0).max() if gt is not None else None
-            if span is not None and np.ptp(xy, axis=0).max() > 20 * max(span, 0.05):
-                xy = xy[: max(2, int(0.2 * len(xy)))]  # dead reckoning runs away: show its start
-                variant += " (first 20%)"
-            ax.plot(xy[:, 0], xy[:, 1], lw=1, label=variant)
-        ax.set_title(name)
+            ref, est = sync.associate_trajectories(gt.to_evo(), traj.to_evo(), max_diff=0.01)
+            est.align(ref)
+            if t0 is None:
+                t0 = ref.timestamps[0]
+                span = ref.positions_xyz[:, :2]
+                ax.plot(span[:, 0], span[:, 1], "k-", lw=2.5, label="ground truth")
+                pad = max(np.ptp(span, axis=0).max() * 0.3, 0.05)
+                lim = (span.min(axis=0) - pad, span.max(axis=0) + pad)
+            ax.plot(est.positions_xyz[:, 0], est.positions_xyz[:, 1], lw=1, label=variant)
+            err = np.linalg.norm(est.positions_xyz - ref.positions_xyz, axis=1)
+            ax_err.semilogy(ref.timestamps - t0, np.maximum(err, 1e-4), lw=1, label=variant)
+        if t0 is not None:
+            ax.set_xlim(lim[0][0], lim[1][0])
+            ax.set_ylim(lim[0][1], lim[1][1])
+        ax.set_title(f"{name}: x-y after SE(3) alignment")
         ax.set_xlabel("x (m)")
         ax.set_ylabel("y (m)")
-        ax.axis("equal")
+        ax.set_aspect("equal", adjustable="box")
         ax.legend(fontsize=7)
-    fig.suptitle(f"vio {vio.__name__}: trajectories after SE(3) alignment")
+        ax_err.set_title("position error")
+        ax_err.set_xlabel("time (s)")
+        ax_err.set_ylabel("m")
+        ax_err.grid(True, which="both", alpha=0.3)
+        ax_err.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(out_png, dpi=110)
+    fig.savefig(out_png, dpi=100)
     plt.close(fig)
 
 

@@ -8,7 +8,16 @@
     live = vio.StereoVio.from_calibration(cam0, cam1, imu_cal)   # feed your own sensors
     live.feed_imu(t_ns, gyro, accel); est = live.feed_stereo(t_ns, left, right)
 
-Conventions (error state, covariance frames) are in vio/state.py and vio/estimate.py.
+Layout (as OpenVINS' ov_msckf): options.py (all settings, YAML), state.py (error state and
+clones), propagator.py (RK4 + FEJ transition + noise), updater_msckf.py / updater_zupt.py
+(updates), initializer.py (static init), health.py (divergence), frontend.py + ransac.py
+(stereo KLT), estimator.py (the filter loop), pipeline.py (front end + filter), runner.py
+(logs), result.py / estimate.py (outputs), evaluation.py (evo), synthetic.py (test scenes).
+
+Conventions (error state, covariance frames) are in vio/state.py and vio/estimate.py. The
+world frame is gravity-aligned with its origin and yaw at the IMU when the filter starts.
+The filter runs fastest with one BLAS thread (`threadpoolctl.threadpool_limits(1)`, as the
+CLI does).
 """
 
 from vio.camera import PinholeCamera, StereoRig

@@ -66,10 +66,13 @@ class ImuNoiseOptions(_Options):
     gyroscope_random_walk: float | None = Field(None, gt=0, description="rad/s^2/sqrt(Hz)")
     accelerometer_noise_density: float | None = Field(None, gt=0, description="m/s^2/sqrt(Hz)")
     accelerometer_random_walk: float | None = Field(None, gt=0, description="m/s^3/sqrt(Hz)")
+    # Measured on simulated 60 s flights (bench/vio.py): with the bare sensor.yaml densities and 1 px the
+    # filter was 2-3x overconfident under aggressive motion; x3 and 1.5 px keep the pose NEES in its 95 %
+    # band for about 90 % of both flights at the same accuracy.
     noise_inflation: float = Field(
-        1.0,
+        3.0,
         gt=0,
-        description="factor on the white-noise densities (sensor.yaml figures are often optimistic)",
+        description="factor on the white-noise densities (sensor.yaml figures are optimistic)",
     )
     random_walk_inflation: float = Field(1.0, gt=0, description="factor on the bias random walks")
     gravity_m_s2: float = Field(9.81, gt=0)
@@ -100,7 +103,7 @@ class MsckfOptions(_Options):
 
     max_clones: int = Field(20, ge=3, description="camera clones in the sliding window")
     min_observation_clones: int = Field(3, ge=2, description="clones a feature must be seen in to be used")
-    pixel_sigma_px: float = Field(1.0, gt=0, description="feature measurement noise (undistorted pixels)")
+    pixel_sigma_px: float = Field(1.5, gt=0, description="feature measurement noise (undistorted pixels)")
     chi2_quantile: float = Field(0.95, gt=0, lt=1, description="per-feature chi-square gate")
     tall_update: Literal["information", "qr"] = Field(
         "information",

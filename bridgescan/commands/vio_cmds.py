@@ -23,6 +23,9 @@ def vio_command(
     ] = None,
     no_zupt: Annotated[bool, typer.Option("--no-zupt", help="switch the zero-velocity update off")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no progress bar or summary")] = False,
+    print_options: Annotated[
+        bool, typer.Option("--print-options", help="print the options (YAML) that would be used, and exit")
+    ] = False,
 ) -> None:
     """Estimate the trajectory of LOGDIR with the stereo MSCKF.
 
@@ -38,6 +41,11 @@ def vio_command(
         options = vio.VioOptions.from_yaml(config) if config else vio.VioOptions()
         if no_zupt:
             options.zupt.enabled = False
+        if print_options:
+            import yaml
+
+            typer.echo(yaml.safe_dump(options.model_dump(), sort_keys=False))
+            return
         log = FlightLog.open(logdir)
         with threadpool_limits(limits=1, user_api="blas"):
             result = vio.run(log, options, progress=not quiet)

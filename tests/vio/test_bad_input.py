@@ -149,6 +149,7 @@ def test_divergence_is_detected_and_the_filter_recovers():
     run.imu.accel_m_s2[fault] += np.array([60.0, 0.0, 0.0])
     o = VioOptions()
     o.msckf.pixel_sigma_px = run.config.pixel_sigma_px
+    o.imu.noise_inflation = 1.0
     f = StereoMsckf(run.rig, run.config.noise, o)
     imu0, P0 = sy.truth_start(run)
     f.initialize(imu0, P0)

@@ -29,6 +29,12 @@ def test_vio_command_writes_trajectory_covariances_and_timings(euroc_short, tmp_
     bad.write_text("msckf:\n  max_clonez: 8\n")
     res = CliRunner().invoke(app, ["vio", str(euroc_short), "--config", str(bad)])
     assert res.exit_code == 2 and "max_clonez" in res.output
+    res = CliRunner().invoke(app, ["vio", str(euroc_short), "--config", str(cfg), "--print-options"])
+    assert res.exit_code == 0
+    (tmp_path / "all.yaml").write_text(res.output)
+    from vio import VioOptions
+
+    assert VioOptions.from_yaml(tmp_path / "all.yaml").msckf.max_clones == 8
     res = CliRunner().invoke(app, ["vio", str(tmp_path / "missing")])
     assert res.exit_code == 2 and "not found" in res.output
 

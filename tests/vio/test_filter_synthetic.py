@@ -20,6 +20,7 @@ from vio.state import exp_so3
 def _options(run: sy.SyntheticRun, **changes) -> VioOptions:
     o = VioOptions()
     o.msckf.pixel_sigma_px = run.config.pixel_sigma_px  # the filter knows the true noise
+    o.imu.noise_inflation = 1.0
     for path, value in changes.items():
         section, key = path.split("__")
         setattr(getattr(o, section), key, value)
