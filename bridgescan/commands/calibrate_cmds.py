@@ -119,3 +119,110 @@ def stereo(
 def register(app: typer.Typer) -> None:
     """Add this stage's commands to `app`."""
     app.add_typer(calibrate_app, name="calibrate")
+
+
+@calibrate_app.command("depth-error")
+def depth_error(
+    out: Annotated[Path, typer.Option(help="output folder: model, Table-1 report, plots")] = Path(
+        "depth_error"
+    ),
+    log: Annotated[
+        list[Path] | None,
+        typer.Option(help="flight log(s) with ground-truth depth (repeatable); default: synthetic"),
+    ] = None,
+    every_nth: Annotated[int, typer.Option(help="use every n-th stereo frame of the logs")] = 5,
+    frames: Annotated[int, typer.Option(help="synthetic calibration frames (when no --log)")] = 40,
+    scale: Annotated[float, typer.Option(help="synthetic image scale (1 = 752x480)")] = 1.0,
+    seed: Annotated[int, typer.Option(help="seed of the synthetic sweep")] = 0,
+    config: Annotated[Path | None, typer.Option(help="DepthErrorConfig YAML")] = None,
+    recess: Annotated[bool, typer.Option(help="measure synthetic recesses raw vs corrected")] = True,
+) -> None:
+    """Learn the stereo depth error from frames with ground truth, compare models (Table 1) and
+    save the chosen model (depth_error_model.joblib)."""
+    import numpy as np
+    from rich.console import Console
+    from rich.progress import Progress
+
+    from flightlog import LogError
+    from registration.depth_error import (
+        DepthErrorConfig,
+        DepthErrorModel,
+        FlatTargetSweep,
+        RigConfig,
+        TargetPose,
+        build_dataset,
+        flat_target_frames,
+        frames_from_log,
+        recess_trials,
+        run_study,
+    )
+    from registration.depth_error.report import (
+        importance_table,
+        plot_study,
+        recess_table,
+        study_table,
+        write_results,
+    )
+    from registration.depth_error.study import fit_model, holdout_split
+
+    console = Console()
+    try:
+        cfg = DepthErrorConfig.from_yaml(config) if config else DepthErrorConfig()
+    except ValueError as exc:
+        _fail(str(exc))
+    sweep = FlatTargetSweep(n_frames=frames, seed=seed, rig=RigConfig(scale=scale))
+    with Progress(console=console) as progress:
+        if log:
+            task = progress.add_task("measuring log frames", total=None)
+            try:
+                source = [f for p in log for f in frames_from_log(p, every_nth=every_nth)]
+            except LogError as exc:
+                _fail(str(exc))
+        else:
+            task = progress.add_task("rendering calibration frames", total=frames)
+            source = flat_target_frames(sweep, progress=lambda: progress.advance(task))
+            task = progress.add_task("measuring frames", total=len(source))
+        try:
+            ds = build_dataset(source, cfg, progress=lambda: progress.advance(task))
+        except ValueError as exc:
+            _fail(str(exc))
+        del source
+        task = progress.add_task("comparing models", total=None)
+        try:
+            result = run_study(ds, cfg, progress=lambda msg: progress.update(task, description=msg))
+        except ValueError as exc:
+            _fail(str(exc))
+        progress.update(task, description="fitting the chosen model on all frames")
+        chosen = result.chosen
+        base = chosen.name.removesuffix("_selected")
+        model = DepthErrorModel.fit(
+            ds,
+            base,
+            chosen.features,
+            cfg,
+            info={"holdout_mae_m": chosen.holdout_mae_m, "cv_mae_m": chosen.cv_mean_m, "label": chosen.label},
+        )
+        train, test = holdout_split(ds, cfg.study.holdout_test_fraction, cfg.study.seed)
+        held = fit_model(ds, train, base, chosen.features, cfg)
+        corrected_test = ds.corrected_depth_m(
+            held.predict(ds.columns(chosen.features)[test]), cfg.model.target, test
+        )
+        trials = []
+        if recess and not log:
+            poses = [
+                TargetPose(d, np.deg2rad(a), 0.3 * i)
+                for i, (d, a) in enumerate([(1.5, 10), (2.0, 25), (2.5, 5), (3.0, 35), (3.5, 15), (4.0, 30)])
+            ]
+            task = progress.add_task("measuring recesses", total=len(poses))
+            trials = recess_trials(model, sweep, poses, progress=lambda: progress.advance(task))
+
+    console.print(study_table(result))
+    if result.importance:
+        console.print(importance_table(result))
+    if trials:
+        console.print(recess_table(trials))
+    model_path = model.save(out / "depth_error_model.joblib")
+    ds.save(out / "depth_error_dataset.npz")
+    write_results(result, out, trials)
+    plot_study(result, ds.subset(test), corrected_test, out / "depth_error_study.png")
+    console.print(f"chosen: {chosen.label}; model saved to {model_path}")
