@@ -160,6 +160,8 @@ def run_variants(log_dir: Path, rpe_delta_m: float) -> list[dict]:
             traj = res.trajectory()
             err = vio.evaluate_trajectory(traj, gt, rpe_delta=rpe_delta_m, rpe_unit="m")
             row.update(err.to_dict())
+            if name != "IMU only":
+                row.update(vio.pose_nees(res.estimates, gt).to_dict())
             if err.distance_m < 0.5:  # a still log: the drift says more than a percentage
                 d = vio.static_drift(traj, gt)
                 row.update(drift_m=d.position_m, drift_yaw_deg=d.yaw_deg)
@@ -172,8 +174,9 @@ def print_table(rows: list[dict]) -> None:
     from rich.table import Table
 
     t = Table(
-        title="vio benchmark: one thread; ms per frame (io, front end, propagation, update, wall total, CPU "
-        "total); real-time factor from wall and from CPU time"
+        title="vio benchmark: one thread; median pose NEES (6 dof) and the share of frames in its 95 % band; "
+        "ms per frame (io, front end, propagation, update, wall total, CPU total); real-time factor from "
+        "wall and from CPU time"
     )
     for c in (
         "log",
@@ -183,6 +186,8 @@ def print_table(rows: list[dict]) -> None:
         "ATE %",
         "RPE m/m",
         "drift",
+        "NEES",
+        "in band",
         "io",
         "front",
         "prop",
@@ -209,6 +214,8 @@ def print_table(rows: list[dict]) -> None:
             f("ape_rmse_pct", "{:.2f}"),
             "-" if rpe is None or not np.isfinite(rpe) else f"{rpe:.3f}",
             drift,
+            f("nees_median", "{:.1f}"),
+            f("nees_in_band", "{:.0%}"),
             f("io_ms", "{:.1f}"),
             f("frontend_ms", "{:.1f}"),
             f("propagation_ms", "{:.1f}"),

@@ -23,7 +23,7 @@ CLI does).
 from vio.camera import PinholeCamera, StereoRig
 from vio.estimate import VioEstimate, relative_pose_covariance
 from vio.estimator import StereoMsckf
-from vio.evaluation import TrajectoryErrors, evaluate_trajectory, static_drift
+from vio.evaluation import Consistency, TrajectoryErrors, evaluate_trajectory, pose_nees, static_drift
 from vio.features import FrameFeatures
 from vio.frontend import StereoTracker
 from vio.options import VioOptions
@@ -34,6 +34,7 @@ from vio.runner import open_vio, run, run_dead_reckoning, run_iter
 from vio.warnings import VioWarning, VioWarnings
 
 __all__ = [
+    "Consistency",
     "FrameFeatures",
     "ImuNoise",
     "PinholeCamera",
@@ -51,6 +52,7 @@ __all__ = [
     "imu_noise_from",
     "load_states",
     "open_vio",
+    "pose_nees",
     "relative_pose_covariance",
     "run",
     "run_dead_reckoning",

@@ -118,3 +118,47 @@ def static_drift(estimate: Trajectory, groundtruth: Trajectory) -> Drift:
     R_err = T_gt[1][:3, :3] @ T_end[:3, :3].T  # world-frame rotation error
     yaw = float(Rotation.from_matrix(R_err).as_euler("ZYX")[0])
     return Drift(dp, abs(np.degrees(yaw)), (t1 - t0) * 1e-9)
+
+
+@dataclass
+class Consistency:
+    """Pose NEES of an estimate against ground truth (6 dof: rotation and position)."""
+
+    nees: np.ndarray  # (N,) per estimate
+    median: float
+    mean: float
+    in_band: float  # fraction inside the two-sided 95 % chi-square band of 6 dof
+
+    def to_dict(self) -> dict:
+        return {"nees_median": self.median, "nees_mean": self.mean, "nees_in_band": self.in_band}
+
+
+def pose_nees(estimates, groundtruth: Trajectory) -> Consistency:
+    """NEES of each VioEstimate's pose against the ground truth with its `cov_pose_world`.
+
+    The gauge is removed first: the yaw and position of the first estimate are aligned with the
+    ground truth (its tilt error is a real error that the covariance must cover)."""
+    from scipy.stats import chi2
+
+    if not estimates:
+        raise ValueError("no estimates")
+    t = np.array([e.t_ns for e in estimates], dtype=np.int64)
+    keep = (t >= groundtruth.t_ns[0]) & (t <= groundtruth.t_ns[-1])
+    estimates = [e for e, k in zip(estimates, keep, strict=True) if k]
+    if not estimates:
+        raise ValueError("no estimate within the ground truth's time span")
+    T_gt = groundtruth.interpolate(t[keep]).matrices()
+    e0 = estimates[0]
+    psi = Rotation.from_matrix(T_gt[0][:3, :3] @ e0.R_world_imu.T).as_euler("ZYX")[0]
+    Rz = Rotation.from_euler("z", psi).as_matrix()
+    t0 = T_gt[0][:3, 3] - Rz @ e0.p_imu_in_world
+    out = np.empty(len(estimates))
+    for k, (e, T) in enumerate(zip(estimates, T_gt, strict=True)):
+        dtheta = Rotation.from_matrix(Rz.T @ T[:3, :3] @ e.R_world_imu.T).as_rotvec()
+        dp = Rz.T @ (T[:3, 3] - t0) - e.p_imu_in_world
+        x = np.r_[dtheta, dp]
+        out[k] = x @ np.linalg.solve(e.cov_pose_world, x)
+    lo, hi = chi2.ppf(0.025, 6), chi2.ppf(0.975, 6)
+    return Consistency(
+        out, float(np.median(out)), float(np.mean(out)), float(np.mean((out > lo) & (out < hi)))
+    )

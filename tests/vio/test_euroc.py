@@ -64,3 +64,43 @@ def test_run_iter_streams_the_same_estimates(euroc_short):
     stream = list(vio.run_iter(euroc_short))
     assert [e.t_ns for e in stream] == [e.t_ns for e in batch.estimates]
     assert np.allclose(stream[-1].p_imu_in_world, batch.estimates[-1].p_imu_in_world)
+
+
+def test_pose_nees_removes_the_gauge_and_measures_consistency():
+    from scipy.spatial.transform import Rotation
+
+    from flightlog import Trajectory
+    from vio.estimate import VioEstimate, world_to_body_covariance
+
+    rng = np.random.default_rng(0)
+    n = 3000
+    t = np.arange(n, dtype=np.int64) * 50_000_000
+    R_true = Rotation.from_rotvec(rng.normal(0, 0.5, (n, 3)))
+    p_true = rng.normal(0, 3, (n, 3))
+    gt = Trajectory.from_rotations(t, p_true, R_true)
+    # Estimates in a world yawed by 0.7 rad and shifted (the gauge), with errors drawn from their covariance.
+    cov = np.diag([1e-4, 2e-4, 3e-4, 1e-4, 4e-4, 9e-4])
+    Rg = Rotation.from_euler("z", 0.7)
+    est = []
+    for k in range(n):
+        d = np.zeros(6) if k == 0 else rng.multivariate_normal(np.zeros(6), cov)
+        R = Rotation.from_rotvec(-d[:3]) * Rg.inv() * R_true[k]
+        p = Rg.inv().apply(p_true[k] - [1.0, 2.0, 3.0]) - d[3:]
+        est.append(
+            VioEstimate(
+                int(t[k]),
+                int(t[k]),
+                R.as_matrix(),
+                p,
+                np.zeros(3),
+                np.zeros(3),
+                np.zeros(3),
+                world_to_body_covariance(R.as_matrix(), cov),
+                cov,
+            )
+        )
+    c = vio.pose_nees(est, gt)
+    assert 5.0 < c.median < 6.0 and 0.9 < c.in_band < 0.99  # chi2(6): median 5.35, 95 % in band
+    for e in est:
+        e.cov_pose_world = e.cov_pose_world / 4  # an overconfident filter
+    assert vio.pose_nees(est, gt).median > 4 * 5.0
