@@ -27,9 +27,11 @@ from sim.world import BridgeWorld
 
 
 def inspection_poses(world: BridgeWorld, n: int) -> list[np.ndarray]:
-    """Head poses (4x4) along three short passes, n in all."""
+    """Head poses (4x4) along three short passes, n in all, all in free space."""
     pier = next(f for f in world.faces if f.name == "pier1/-y")
     deck = world.element("deck")
+    y_mid, z_under = (deck.y0 + deck.y1) / 2, deck.z0 - 1.5
+    x_lo, x_hi = _longest_free_run(world, deck.x0, deck.x1, y_mid, z_under, margin_m=1.0)
     poses = []
     for k in range(n):
         s = k / max(n - 1, 1)
@@ -37,14 +39,36 @@ def inspection_poses(world: BridgeWorld, n: int) -> list[np.ndarray]:
         if k < n * 0.45:  # along the pier face, 1.5 m off, looking at it
             T[:3, :3] = Rotation.from_euler("ZY", [np.pi / 2, 0.0]).as_matrix()
             T[:3, 3] = pier.to_world(np.array(0.2 + 0.5 * s), np.array(1.5 + 2 * s)) + 1.5 * pier.normal
-        elif k < n * 0.9:  # under the deck between girders, looking up
+        elif k < n * 0.9:  # under the deck between girders and pier caps, looking up
             T[:3, :3] = Rotation.from_euler("ZY", [0.0, -np.pi / 2]).as_matrix()  # pitch up 90 deg
-            T[:3, 3] = [deck.x0 + 2 + 6 * s, (deck.y0 + deck.y1) / 2, deck.z0 - 1.5]
+            T[:3, 3] = [x_lo + (x_hi - x_lo) * s, y_mid, z_under]
         else:  # a wide view of the bridge
             T[:3, :3] = Rotation.from_euler("ZY", [1.0, 0.1]).as_matrix()
             T[:3, 3] = [0.0, 0.0, 2.5]
+        if any(el.contains(T[:3, 3], 0.3)[0] for el in world.elements):
+            raise RuntimeError(f"bench pose {k} lies inside the bridge: {T[:3, 3]}")
         poses.append(T)
     return poses
+
+
+def _longest_free_run(
+    world: BridgeWorld, x0: float, x1: float, y: float, z: float, margin_m: float
+) -> tuple[float, float]:
+    """The longest stretch of x in [x0, x1] along (y, z) clear of every element by margin_m."""
+    cuts = sorted(
+        (el.x0 - margin_m, el.x1 + margin_m)
+        for el in world.elements
+        if el.y0 - margin_m < y < el.y1 + margin_m and el.z0 - margin_m < z < el.z1 + margin_m
+    )
+    runs, a = [], x0
+    for lo, hi in cuts:
+        runs.append((a, min(lo, x1)))
+        a = max(a, hi)
+    runs.append((a, x1))
+    best = max(runs, key=lambda r: r[1] - r[0])
+    if best[1] <= best[0]:
+        raise RuntimeError("bench: no free stretch under the deck")
+    return best
 
 
 def rays_of(renderer: StereoRenderer, T_world_head: np.ndarray) -> np.ndarray:
@@ -64,18 +88,23 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=30)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--scale", type=float, default=1.0, help="camera resolution factor (StereoConfig.scaled)")
+    ap.add_argument("--block", type=int, default=StereoConfig().cast_block_px, help="cast_block_px")
     ap.add_argument("--save", type=Path, help="write a PNG of views (image, depth, labels)")
     args = ap.parse_args()
-    console = Console()
+    console = Console(width=150)
     with console.status("building the world"):
         world = BridgeWorld()
-        renderer = StereoRenderer(world, StereoConfig().scaled(args.scale), threads=args.threads)
+        config = StereoConfig(cast_block_px=args.block).scaled(args.scale)
+        renderer = StereoRenderer(world, config, threads=args.threads)
+        every_cfg = config.model_copy(update={"cast_block_px": 1})
+        every_pixel = StereoRenderer(world, every_cfg, threads=args.threads)
     poses = inspection_poses(world, args.frames)
-    with console.status("warm-up pass (baking the textures in view)"):
+    with console.status("warm-up pass (baking the textures in view, compiling)"):
         t0 = time.perf_counter()
         for T in poses:
             renderer.render(T)
         warm_s = time.perf_counter() - t0
+        every_pixel.render(poses[0])
     o3d = import_open3d()
     box = o3d.t.geometry.TriangleMesh.from_legacy(o3d.geometry.TriangleMesh.create_box(4.0, 4.0, 4.0))
     box_scene = o3d.t.geometry.RaycastingScene()
@@ -87,60 +116,71 @@ def main() -> None:
         box_rays.append(o3d.core.Tensor(r))
     bridge_rays = [o3d.core.Tensor(rays_of(renderer, T)) for T in poses]
     renderer.timings = RenderTimings()
-    t_box = t_bridge = t_render = 0.0
-    for T, rb, rw in zip(poses, box_rays, bridge_rays, strict=True):
-        t = time.perf_counter()
-        box_scene.cast_rays(rb)
-        t_box += time.perf_counter() - t
-        t = time.perf_counter()
-        world.scene.cast_rays(rw)
-        t_bridge += time.perf_counter() - t
-        t = time.perf_counter()
-        renderer.render(T)
-        t_render += time.perf_counter() - t
+    wall = dict.fromkeys(("box", "bridge", "every", "render"), 0.0)
+    cpu = dict(wall)
+
+    def timed(key: str, fn, *a) -> None:
+        t, c = time.perf_counter(), time.process_time()
+        fn(*a)
+        wall[key] += time.perf_counter() - t
+        cpu[key] += time.process_time() - c
+
+    for T, rb, rw in zip(poses, box_rays, bridge_rays, strict=True):  # interleaved: the same load for all
+        timed("box", box_scene.cast_rays, rb)
+        timed("bridge", world.scene.cast_rays, rw)
+        timed("every", every_pixel.render, T)
+        timed("render", renderer.render, T)
     n = len(poses)
     tm = renderer.timings
     rays_per_pair = tm.rays / n
+    cal = renderer.calibrations["cam0"]
     table = Table(
-        title=f"stereo rendering, {renderer.calibrations['cam0'].width}x"
-        f"{renderer.calibrations['cam0'].height}, {n} pairs, {args.threads} threads"
+        title=f"stereo rendering, {cal.width}x{cal.height}, {n} pairs, {args.threads} threads, "
+        f"blocks of {args.block} px"
     )
-    for c in ("what", "ms / pair", "pairs / s", "Mrays / s", "vs box cast"):
+    for c in ("what", "ms / pair", "pairs / s", "Mpixel rays / s", "vs box", "CPU ms / pair", "CPU vs box"):
         table.add_column(c, justify="right" if c != "what" else "left")
 
-    def row(name: str, seconds: float) -> None:
-        per = seconds / n
+    def row(name: str, seconds: float, cpu_s: float) -> None:
+        per, per_cpu = seconds / n, cpu_s / n
         table.add_row(
             name,
             f"{per * 1e3:.1f}",
             f"{1 / per:.2f}",
             f"{rays_per_pair / per / 1e6:.2f}",
-            f"{per / (t_box / n):.2f}x",
+            f"{per / (wall['box'] / n):.2f}x",
+            f"{per_cpu * 1e3:.1f}",
+            f"{per_cpu / (cpu['box'] / n):.2f}x",
         )
 
-    row("baseline: cast_rays, one box", t_box)
-    row("cast_rays, the bridge", t_bridge)
-    row("render (total)", t_render)
-    row("  ray casting", tm.cast_s)
-    row("  texturing", tm.shade_s)
-    row("  sensor (exposure, noise)", tm.sensor_s)
+    row("baseline: cast_rays, one box", wall["box"], cpu["box"])
+    row("cast_rays, the bridge", wall["bridge"], cpu["bridge"])
+    row("render, every pixel cast", wall["every"], cpu["every"])
+    row("render (total)", wall["render"], cpu["render"])
+    row("  ray casting + interpolation", tm.cast_s, tm.cast_cpu_s)
+    row("  texturing", tm.shade_s, tm.shade_cpu_s)
+    row("  sensor (exposure, noise)", tm.sensor_s, tm.sensor_cpu_s)
     console.print(table)
     total = tm.cast_s + tm.shade_s + tm.sensor_s
     console.print(
         f"share of render time: ray casting {tm.cast_s / total:.0%}, texturing {tm.shade_s / total:.0%}, "
-        f"sensor {tm.sensor_s / total:.0%}; warm-up (baking) {warm_s:.1f} s; "
+        f"sensor {tm.sensor_s / total:.0%}; open3d cast {tm.rays_cast / tm.rays:.1%} of the pixel rays "
+        f"(the rest interpolated exactly); warm-up (baking, compiling) {warm_s:.1f} s; "
         f"texture memory {world.atlas.committed_bytes / 1e6:.0f} MB"
     )
     goal = 20.0
-    achieved = n / t_render
+    achieved = n / wall["render"]
+    cpu_bound = 2.0 * n / cpu["render"]  # both cores busy with the render alone
     console.print(
-        f"goal {goal:.0f} pairs/s: {'met' if achieved >= goal else 'NOT met'} ({achieved:.2f} pairs/s); "
-        f"the box baseline alone reaches {n / t_box:.1f} pairs/s on this machine now"
+        f"goal {goal:.0f} pairs/s: {'met' if achieved >= goal else 'NOT met'} now ({achieved:.2f} pairs/s); "
+        f"the box baseline alone reaches {n / wall['box']:.1f} pairs/s on this machine now. "
+        f"CPU time per pair {cpu['render'] / n * 1e3:.1f} ms: at most {cpu_bound:.1f} pairs/s on 2 idle cores"
     )
     if args.save is not None:
         save_contact_sheet(renderer, [poses[0], poses[n // 2], poses[-1]], args.save)
         console.print(f"views: {args.save}")
     renderer.close()
+    every_pixel.close()
 
 
 def save_contact_sheet(renderer: StereoRenderer, poses: list[np.ndarray], path: Path) -> None:

@@ -69,6 +69,9 @@ class StereoConfig(_Model):
     cam1_misalignment_rad: tuple[float, float, float] = (-0.001, 0.0025, 0.003)
     motion_blur: bool = False
     max_blur_samples: int = Field(5, ge=1)
+    # Rays are cast through the corners of blocks this many pixels wide and interpolated exactly inside
+    # blocks that see one plane unobstructed (sim.sensors.raycast); 1: cast every pixel.
+    cast_block_px: int = Field(4, ge=1, le=64)
     exposure: ExposureConfig = Field(default_factory=ExposureConfig)
 
     def scaled(self, factor: float) -> StereoConfig:

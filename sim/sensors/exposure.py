@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import math
+
+import numba
 import numpy as np
 
 from sim.sensors.camera import ExposureConfig
@@ -63,14 +66,28 @@ class SensorResponse:
     def to_dn(self, radiance: np.ndarray, vignetting: np.ndarray) -> np.ndarray:
         """uint8 image values of radiance (any shape matching vignetting) at the current exposure."""
         c = self.config
-        signal = radiance * np.float32(self.scale) * vignetting
-        if c.noise:
-            e_per_dn = c.full_well_e / 255.0 / self.gain
-            var = np.maximum(signal, 0.0) / np.float32(e_per_dn) + np.float32(
-                (c.read_noise_e / e_per_dn) ** 2
-            )
-            n = signal.size
-            start = int(self._rng.integers(0, _NOISE_BANK - n)) if n < _NOISE_BANK else 0
-            noise = self._bank[start : start + n].reshape(signal.shape)
-            signal = signal + np.sqrt(var) * noise
-        return np.clip(np.rint(signal), 0, 255).astype(np.uint8)
+        rad = np.ascontiguousarray(radiance, dtype=np.float32).reshape(-1)
+        vig = np.ascontiguousarray(vignetting, dtype=np.float32).reshape(-1)
+        n = rad.size
+        e_per_dn = c.full_well_e / 255.0 / self.gain
+        start = int(self._rng.integers(0, _NOISE_BANK - n)) if c.noise and n < _NOISE_BANK else 0
+        out = np.empty(n, dtype=np.uint8)
+        _to_dn(
+            rad, vig, self.scale, bool(c.noise), 1.0 / e_per_dn, (c.read_noise_e / e_per_dn) ** 2,
+            self._bank, start, out,
+        )  # fmt: skip
+        return out.reshape(np.shape(radiance))
+
+
+@numba.njit(cache=True, nogil=True, fastmath=True)
+def _to_dn(radiance, vignetting, scale, noise, inv_e_per_dn, read_var_dn2, bank, start, out):
+    """Signal in DN with shot and read noise (unit normals from the bank), rounded and clipped to 8 bits."""
+    nb = bank.size
+    for i in range(radiance.size):
+        s = radiance[i] * scale * vignetting[i]
+        if noise:
+            j = start + i
+            if j >= nb:
+                j %= nb
+            s += math.sqrt(max(s, 0.0) * inv_e_per_dn + read_var_dn2) * bank[j]
+        out[i] = np.uint8(min(max(round(s), 0.0), 255.0))

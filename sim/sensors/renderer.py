@@ -1,8 +1,10 @@
 """Stereo rendering by ray casting (open3d RaycastingScene, CPU): images, depth and defect labels.
 
-Both cameras' rays are cast in one call; texturing runs in worker threads
-(numpy releases the GIL). Optional motion blur averages sub-frames spread over
-the exposure time, with the head moving at its current velocity.
+Both cameras' rays are cast together, sparsely where exact interpolation allows
+(sim.sensors.raycast); interpolation and texturing are compiled passes that
+release the GIL and run in worker threads. Optional motion blur averages
+sub-frames spread over the exposure time, with the head moving at its current
+velocity.
 """
 
 from __future__ import annotations
@@ -12,15 +14,14 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from sim.sensors.camera import CameraRays, StereoConfig
 from sim.sensors.exposure import SensorResponse
+from sim.sensors.raycast import PrimaryRayCaster
 from sim.sensors.shading import SurfaceShader
 from sim.world import BridgeWorld
-from sim.world.world import MISS
 
 
 @dataclass
@@ -33,11 +34,17 @@ class RenderedView:
 
 @dataclass
 class RenderTimings:
+    """Wall time per stage, and the process CPU time of each stage (all threads: load-independent)."""
+
     cast_s: float = 0.0
     shade_s: float = 0.0
     sensor_s: float = 0.0
+    cast_cpu_s: float = 0.0
+    shade_cpu_s: float = 0.0
+    sensor_cpu_s: float = 0.0
     frames: int = 0
-    rays: int = 0
+    rays: int = 0  # pixel rays
+    rays_cast: int = 0  # of those, cast by open3d (the rest interpolated exactly)
 
 
 class StereoRenderer:
@@ -51,6 +58,7 @@ class StereoRenderer:
         self.calibrations = self.config.calibrations()
         self.rays = {name: CameraRays(c) for name, c in self.calibrations.items()}
         self.shader = SurfaceShader(world)
+        self.caster = PrimaryRayCaster(world, self.rays, self.config.cast_block_px)
         self.response = SensorResponse(self.config.exposure, seed)
         self.vignetting = {n: r.vignetting(self.config.exposure.vignetting) for n, r in self.rays.items()}
         self.threads = max(1, int(threads))
@@ -87,7 +95,7 @@ class StereoRenderer:
                 for i in range(len(cams)):
                     acc[i] += r_k[i]
             rad = [a / samples for a in acc]
-        t1 = time.perf_counter()
+        t1, c1 = time.perf_counter(), time.process_time()
         self.response.prime(np.concatenate(rad))
         out = {}
         h, w = self.calibrations[cams[0]].height, self.calibrations[cams[0]].width
@@ -101,62 +109,46 @@ class StereoRenderer:
         m = np.mean(np.asarray(metered), axis=0)
         self.response.update(float(m[0]), float(m[1]))
         self.timings.sensor_s += time.perf_counter() - t1
+        self.timings.sensor_cpu_s += time.process_time() - c1
         self.timings.frames += 1
         return out
 
     # ------------------------------------------------------------ internals
     def _radiance(self, T_world_head: np.ndarray, cams: list[str]):
-        t0 = time.perf_counter()
-        n = [len(self.rays[c].z) for c in cams]
-        rays = np.empty((sum(n), 6), dtype=np.float32)
-        spans, dirs = [], []
-        a = 0
-        for name, k in zip(cams, n, strict=True):
-            T = np.asarray(T_world_head) @ self.calibrations[name].T_body_cam
-            # One affine map per camera writes origin and world direction of every ray: (6 x 4) [0 o; R 0].
-            M = np.zeros((6, 4), dtype=np.float32)
-            M[:3, 3] = T[:3, 3]
-            M[3:, :3] = T[:3, :3]
-            block = rays[a : a + k]
-            cv2.transform(self.rays[name].dirs_cam32, M, dst=block.reshape(-1, 1, 6))
-            spans.append((a, a + k))
-            dirs.append((block[:, 3], block[:, 4], block[:, 5]))
-            a += k
-        hits = self.world.cast_rays_full(rays)
-        t_hit, prim, bary, normals = hits["t_hit"], hits["triangle"], hits["barycentric"], hits["normal"]
-        t1 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
+        poses = {c: np.asarray(T_world_head) @ self.calibrations[c].T_body_cam for c in cams}
+        hits = self.caster.cast(poses, self._run)
+        t1, c1 = time.perf_counter(), time.process_time()
         self.timings.cast_s += t1 - t0
-        self.timings.rays += len(t_hit)
-        hit = prim != MISS
-        rad = np.empty(len(t_hit), dtype=np.float32)
-        lab = np.empty(len(t_hit), dtype=np.uint8)
-        jobs = []
-        per_cam = max(1, self.threads)
-        for name, (a, b), d in zip(cams, spans, dirs, strict=True):
-            bounds = np.linspace(0, b - a, per_cam + 1).astype(int)
+        self.timings.cast_cpu_s += c1 - c0
+        self.timings.rays += sum(len(h.t_hit) for h in hits.values())
+        self.timings.rays_cast += self.caster.rays_cast
+        rads, labs, depths, jobs = [], [], [], []
+        for c in cams:
+            n = len(hits[c].t_hit)
+            rad = np.empty(n, dtype=np.float32)
+            lab = np.empty(n, dtype=np.uint8)
+            depth = np.empty(n, dtype=np.float32)
+            r = self.rays[c]
+            bounds = np.linspace(0, n, self.threads + 1).astype(int)
             for lo, hi in itertools.pairwise(bounds):
-                jobs.append((a, lo, hi, d, self.rays[name].pixel_angle_rad))
-
-        def work(job) -> None:
-            a, lo, hi, d, pa = job
-            s = slice(a + lo, a + hi)
-            rad[s], lab[s] = self.shader.shade(
-                d[0][lo:hi], d[1][lo:hi], d[2][lo:hi], t_hit[s], prim[s], bary[s], normals[s], pa[lo:hi]
-            )
-
-        if self._pool is not None:
-            list(self._pool.map(work, jobs))
-        else:
-            for j in jobs:
-                work(j)
+                jobs.append(
+                    (int(lo), int(hi), hits[c].t_hit, hits[c].triangle, r.dirs_cam, r.pixel_angle_rad, r.z,
+                     poses[c][:3, :3], poses[c][:3, 3], rad, lab, depth)
+                )  # fmt: skip
+            rads.append(rad)
+            labs.append(lab)
+            depths.append(depth)
+        self._run(self.shader.shade, jobs)
         self.timings.shade_s += time.perf_counter() - t1
-        rads, labs, depths = [], [], []
-        for name, (a, b) in zip(cams, spans, strict=True):
-            z = np.where(hit[a:b], t_hit[a:b] * self.rays[name].z, np.float32(0.0))
-            rads.append(rad[a:b])
-            labs.append(lab[a:b])
-            depths.append(z)
+        self.timings.shade_cpu_s += time.process_time() - c1
         return rads, labs, depths
+
+    def _run(self, fn, args_list: list[tuple]) -> list:
+        """fn(*args) for each args, on the worker threads (compiled passes release the GIL)."""
+        if self._pool is None or len(args_list) < 2:
+            return [fn(*a) for a in args_list]
+        return list(self._pool.map(lambda a: fn(*a), args_list))
 
     def _blur_samples(self, depth: list[np.ndarray], v_world, omega_world) -> int:
         if not self.config.motion_blur or v_world is None or omega_world is None:

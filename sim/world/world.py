@@ -567,6 +567,13 @@ class BridgeWorld:
         ids[ids == MISS] = -1
         return hits["t_hit"], ids
 
+    def cast_rays_first(self, rays: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(t_hit (N,) float32, inf on a miss; triangle ids (N,) uint32, `MISS` on a miss) of an (N, 6)
+        float32 array of origins and unit directions: the renderer's path, without conversions."""
+        o3d = import_open3d()
+        res = self.scene.cast_rays(o3d.core.Tensor.from_numpy(np.ascontiguousarray(rays, dtype=np.float32)))
+        return res["t_hit"].numpy(), res["primitive_ids"].numpy()
+
     def cast_rays_full(self, rays: np.ndarray) -> dict[str, np.ndarray]:
         """open3d's results as arrays: t_hit (N,) (inf: miss), triangle (N,) uint32 (`MISS` where nothing
         was hit), barycentric (N, 2) and triangle normal (N, 3)."""
