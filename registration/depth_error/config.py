@@ -85,6 +85,9 @@ class ModelConfig(BaseModel):
     # sklearn's rational quadratic kernel has a single length scale.
     gpr_ard: bool = True
     predict_batch: int = 20000
+    # BLAS threads inside the GPR (None: the library default). One thread is far faster on a
+    # loaded or small machine (OpenBLAS threads spin against each other).
+    blas_threads: int | None = 1
 
 
 class StudyConfig(BaseModel):
@@ -95,6 +98,7 @@ class StudyConfig(BaseModel):
     holdout_test_fraction: float = 0.3
     cv_folds: int = 10
     refit_gpr_hyperparameters_in_cv: bool = True  # else the holdout's kernel is reused
+    feature_selection: bool = True  # the permutation-importance step and the refit on selected features
     importance_repeats: int = 5
     importance_points: int = 3000
     # Feature selection: keep features whose permutation importance (MAE increase) is at

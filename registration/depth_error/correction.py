@@ -6,6 +6,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+import cv2
 import joblib
 import numpy as np
 from sklearn.pipeline import Pipeline
@@ -15,7 +16,7 @@ from registration.depth_error.config import DepthErrorConfig
 from registration.depth_error.dataset import DepthErrorDataset, correct_depth
 from registration.depth_error.features import feature_maps, stack
 from registration.depth_error.models import make_model
-from registration.stereo import LeftImageDepth
+from registration.stereo import LeftImageDepth, StereoDepth
 
 _FORMAT = "bridgescan-depth-error-model/1"
 
@@ -58,17 +59,17 @@ class DepthErrorModel:
         """Predicted error (px or m, see `target`) for feature rows (N, F) in `features` order."""
         return self.pipeline.predict(np.asarray(X, dtype=np.float64))
 
-    def correct(
+    def depth_ratio_map(
         self,
         depth: LeftImageDepth,
         left: np.ndarray,
         cam0: CameraCalibration,
         scalars: Mapping[str, float] | None = None,
         mask: np.ndarray | None = None,
-    ) -> LeftImageDepth:
-        """A corrected copy of `depth` (on the left image grid). Only pixels in `mask` (default all
-        valid ones) are corrected; points move along their rays. Frame scalars the model uses
-        (e.g. temperature_c) must be given."""
+    ) -> np.ndarray:
+        """(H, W) corrected / measured depth on the left image grid (NaN where not corrected).
+        Only pixels in `mask` (default all valid ones) are corrected. Frame scalars the model
+        uses (e.g. temperature_c) must be given."""
         missing = [
             f
             for f in self.features
@@ -82,25 +83,54 @@ class DepthErrorModel:
         ok = np.all(np.isfinite(X), axis=1)
         ys, xs = np.nonzero(sel)
         ys, xs = ys[ok], xs[ok]
-        pred = self.predict(X[ok])
         z_old = depth.depth_m[ys, xs].astype(np.float64)
         d_old = depth.disparity_px[ys, xs].astype(np.float64)
-        z_new = correct_depth(z_old, d_old, pred, self.target)  # type: ignore[arg-type]
+        z_new = correct_depth(z_old, d_old, self.predict(X[ok]), self.target)  # type: ignore[arg-type]
+        ratio = np.full(depth.depth_m.shape, np.nan, np.float32)
         good = np.isfinite(z_new) & (z_new > 0)
-        ys, xs, z_new, z_old, pred = ys[good], xs[good], z_new[good], z_old[good], pred[good]
+        ratio[ys[good], xs[good]] = (z_new[good] / z_old[good]).astype(np.float32)
+        return ratio
+
+    def correct(
+        self,
+        depth: LeftImageDepth,
+        left: np.ndarray,
+        cam0: CameraCalibration,
+        scalars: Mapping[str, float] | None = None,
+        mask: np.ndarray | None = None,
+    ) -> LeftImageDepth:
+        """A corrected copy of `depth` (left image grid); points move along their rays."""
+        ratio = self.depth_ratio_map(depth, left, cam0, scalars, mask)
+        fix = np.isfinite(ratio)
         out = replace(
             depth,
             depth_m=depth.depth_m.copy(),
             p_in_left_m=depth.p_in_left_m.copy(),
             disparity_px=depth.disparity_px.copy(),
         )
-        out.depth_m[ys, xs] = z_new
-        out.p_in_left_m[ys, xs] *= (z_new / z_old)[:, None].astype(np.float32)
-        if self.target == "disparity":
-            out.disparity_px[ys, xs] -= pred.astype(np.float32)
-        else:
-            out.disparity_px[ys, xs] *= (z_old / z_new).astype(np.float32)
+        out.depth_m[fix] *= ratio[fix]
+        out.p_in_left_m[fix] *= ratio[fix][:, None]
+        out.disparity_px[fix] /= ratio[fix]  # distance along a ray goes as 1 / disparity
         return out
+
+    def correct_stereo(
+        self,
+        depth: StereoDepth,
+        left: np.ndarray,
+        cam0: CameraCalibration,
+        scalars: Mapping[str, float] | None = None,
+    ) -> StereoDepth:
+        """A corrected copy of a rectified-grid StereoDepth: the correction is computed on the left
+        image grid (where the model's features live) and resampled onto the rectified grid, where
+        it scales the disparity. `left` is the original left image."""
+        ratio = self.depth_ratio_map(depth.on_left_image(), left, cam0, scalars)
+        map_x, map_y = depth.rectifier.left_coords_of_rectified_pixels()
+        has = cv2.remap(np.isfinite(ratio).astype(np.float32), map_x, map_y, cv2.INTER_LINEAR)
+        ratio_rect = cv2.remap(np.nan_to_num(ratio, nan=1.0), map_x, map_y, cv2.INTER_LINEAR, borderValue=1.0)
+        disparity = depth.disparity_px.copy()
+        fix = (has > 0.999) & np.isfinite(disparity)
+        disparity[fix] /= ratio_rect[fix]
+        return replace(depth, disparity_px=disparity)
 
     # ------------------------------------------------------------------ files
     def save(self, path: Path | str) -> Path:

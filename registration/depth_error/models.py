@@ -4,8 +4,11 @@ exponential and Matern 5/2 kernels (scikit-learn). Features are standardised fir
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 from sklearn.base import BaseEstimator, RegressorMixin, clone
+from sklearn.exceptions import ConvergenceWarning
 from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import (
     RBF,
@@ -18,6 +21,7 @@ from sklearn.gaussian_process.kernels import (
 from sklearn.linear_model import LinearRegression
 from sklearn.pipeline import Pipeline, make_pipeline
 from sklearn.preprocessing import PolynomialFeatures, StandardScaler
+from threadpoolctl import threadpool_limits
 
 from registration.depth_error.config import ModelConfig
 
@@ -71,9 +75,11 @@ class SubsampledGPR(BaseEstimator, RegressorMixin):
         seed: int = 0,
         predict_batch: int = 20000,
         basis: str = "linear",
+        blas_threads: int | None = 1,
     ):
         self.kernel = kernel
         self.basis = basis
+        self.blas_threads = blas_threads
         self.hyper_points = hyper_points
         self.train_points = train_points
         self.restarts = restarts
@@ -82,6 +88,10 @@ class SubsampledGPR(BaseEstimator, RegressorMixin):
         self.predict_batch = predict_batch
 
     def fit(self, X: np.ndarray, y: np.ndarray) -> SubsampledGPR:
+        with threadpool_limits(limits=self.blas_threads):
+            return self._fit(X, y)
+
+    def _fit(self, X: np.ndarray, y: np.ndarray) -> SubsampledGPR:
         rng = np.random.default_rng(self.seed)
         kernel = self.kernel
         if self.basis not in ("constant", "linear"):
@@ -94,7 +104,9 @@ class SubsampledGPR(BaseEstimator, RegressorMixin):
             tuner = GaussianProcessRegressor(
                 kernel, normalize_y=True, n_restarts_optimizer=self.restarts, random_state=self.seed
             )
-            tuner.fit(X[idx], y[idx])
+            with warnings.catch_warnings():  # ARD length scales of irrelevant features run to their bound
+                warnings.simplefilter("ignore", ConvergenceWarning)
+                tuner.fit(X[idx], y[idx])
             kernel = tuner.kernel_
         idx = rng.choice(len(X), size=min(self.train_points, len(X)), replace=False)
         self.gpr_ = GaussianProcessRegressor(kernel, normalize_y=True, optimizer=None)
@@ -105,8 +117,11 @@ class SubsampledGPR(BaseEstimator, RegressorMixin):
 
     def predict(self, X: np.ndarray) -> np.ndarray:
         out = np.empty(len(X))
-        for start in range(0, len(X), self.predict_batch):
-            out[start : start + self.predict_batch] = self.gpr_.predict(X[start : start + self.predict_batch])
+        with threadpool_limits(limits=self.blas_threads):
+            for start in range(0, len(X), self.predict_batch):
+                out[start : start + self.predict_batch] = self.gpr_.predict(
+                    X[start : start + self.predict_batch]
+                )
         if self.mean_ is not None:
             out += self.mean_.predict(X)
         return out
@@ -145,6 +160,7 @@ def make_model(
                 seed,
                 cfg.predict_batch,
                 cfg.gpr_basis,
+                cfg.blas_threads,
             ),
         )
     raise ValueError(f"unknown model '{name}' (one of {', '.join(MODEL_LABELS)})")

@@ -185,7 +185,7 @@ def run_study(
     gpr_names = [n for n in cfg.model.models if is_gpr(n)]
     importance: dict[str, tuple[float, float]] = {}
     importance_model, selected = "", features
-    if gpr_names:
+    if gpr_names and st.feature_selection:
         note("feature importance")
         importance_model, importance = feature_importance(ds, holdout[0], cfg, gpr_names, features)
         selected = select_features(importance, st.select_min_fraction)

@@ -113,6 +113,15 @@ class StereoRectifier:
             out.append(cv2.remap(img, m1, m2, cv2.INTER_LINEAR))
         return out[0], out[1]
 
+    def left_coords_of_rectified_pixels(self) -> tuple[np.ndarray, np.ndarray]:
+        """(H, W) float32 maps: where each rectified pixel comes from in the original left image."""
+        key = "left_float"
+        if key not in self._maps:
+            self._maps[key] = cv2.initUndistortRectifyMap(
+                self.cam0.K, self.cam0.dist, self.R_rect_left, self.P_left, self.size, cv2.CV_32FC1
+            )
+        return self._maps[key]
+
     def rectified_coords_of_left_pixels(self) -> tuple[np.ndarray, np.ndarray]:
         """(H, W) float32 maps: where each pixel of the original left image lands in the rectified image."""
         if self._left_lookup is None:

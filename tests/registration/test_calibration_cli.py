@@ -60,3 +60,47 @@ def test_calibrate_stereo_bad_arguments(tmp_path):
     res = runner.invoke(app, ["calibrate", "stereo", "a", "b", "--board", "nine"])
     assert res.exit_code == 1
     assert "COLSxROWS" in res.output
+
+
+def test_calibrate_depth_error_command(tmp_path):
+    """The depth-error study end to end on a small synthetic sweep."""
+    from registration.depth_error import DepthErrorModel
+
+    cfg = tmp_path / "cfg.yaml"
+    cfg.write_text(
+        "model: {models: [linear, gpr_matern52], gpr_hyper_points: 100, gpr_train_points: 300}\n"
+        "study: {cv_folds: 4, refit_gpr_hyperparameters_in_cv: false, feature_selection: false}\n"
+        "sampling: {points_per_frame: 150}\n"
+    )
+    out = tmp_path / "de"
+    res = CliRunner().invoke(
+        app,
+        [
+            "calibrate",
+            "depth-error",
+            "--frames",
+            "8",
+            "--scale",
+            "0.5",
+            "--config",
+            str(cfg),
+            "--no-recess",
+            "--out",
+            str(out),
+        ],
+    )
+    assert res.exit_code == 0, res.output
+    assert "MAE of corrected depth" in res.output
+    model = DepthErrorModel.load(out / "depth_error_model.joblib")
+    assert model.config.study.cv_folds == 4 and model.info["n_frames"] == 8
+    for name in (
+        "depth_error_table.md",
+        "depth_error_study.json",
+        "depth_error_study.png",
+        "depth_error_dataset.npz",
+    ):
+        assert (out / name).stat().st_size > 0
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("model: {models: [nonsense]}\n")
+    res = CliRunner().invoke(app, ["calibrate", "depth-error", "--config", str(bad), "--out", str(out)])
+    assert res.exit_code == 1 and "nonsense" in res.output
