@@ -71,7 +71,7 @@ class StereoConfig(_Model):
     max_blur_samples: int = Field(5, ge=1)
     # Rays are cast through the corners of blocks this many pixels wide and interpolated exactly inside
     # blocks that see one plane unobstructed (sim.sensors.raycast); 1: cast every pixel.
-    cast_block_px: int = Field(4, ge=1, le=64)
+    cast_block_px: int = Field(6, ge=1, le=64)
     exposure: ExposureConfig = Field(default_factory=ExposureConfig)
 
     def scaled(self, factor: float) -> StereoConfig:

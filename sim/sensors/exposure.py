@@ -10,6 +10,7 @@ import numpy as np
 from sim.sensors.camera import ExposureConfig
 
 _NOISE_BANK = 1 << 22  # pre-drawn unit normals, sliced at random offsets per frame
+_SATURATED_DN = 250  # metering counts pixels at or above this as saturated
 
 
 class SensorResponse:
@@ -29,10 +30,16 @@ class SensorResponse:
         """DN per unit radiance for the current exposure and gain."""
         return self.config.dn_per_radiance_s * self.exposure_s * self.gain
 
-    def prime(self, radiance: np.ndarray) -> None:
-        """Set the exposure straight from a first frame (as a camera does before streaming)."""
+    @property
+    def primed(self) -> bool:
+        return self._primed
+
+    def prime(self, radiance: np.ndarray | list[np.ndarray]) -> None:
+        """Set the exposure straight from a first frame (as a camera does before streaming); radiance of
+        one image or a list of images."""
         if self.config.auto and not self._primed:
-            mean = float(np.mean(radiance))
+            parts = radiance if isinstance(radiance, list) else [radiance]
+            mean = float(np.mean(np.concatenate([np.ravel(r) for r in parts])))
             self._set_total(self.config.target_dn / max(mean, 1e-6))
         self._primed = True
 
@@ -48,10 +55,10 @@ class SensorResponse:
         h, w = image.shape
         f = self.config.metering_centre
         mh, mw = int(h * (1 - f) / 2), int(w * (1 - f) / 2)
-        centre = image[mh : h - mh, mw : w - mw]
+        total, centre, saturated = _meter(np.ascontiguousarray(image, dtype=np.uint8), mh, mw, _SATURATED_DN)
         wc = self.config.metering_centre_weight
-        mean = (wc * float(centre.mean()) + float(image.mean())) / (wc + 1.0)
-        return mean, float(np.count_nonzero(image >= 250)) / image.size
+        mean = (wc * centre / ((h - 2 * mh) * (w - 2 * mw)) + total / image.size) / (wc + 1.0)
+        return mean, saturated / image.size
 
     def update(self, mean_dn: float, saturated_fraction: float = 0.0) -> None:
         """Auto-exposure step after a frame with metered gray value `mean_dn` (and this share of pixels
@@ -91,3 +98,23 @@ def _to_dn(radiance, vignetting, scale, noise, inv_e_per_dn, read_var_dn2, bank,
                 j %= nb
             s += math.sqrt(max(s, 0.0) * inv_e_per_dn + read_var_dn2) * bank[j]
         out[i] = np.uint8(min(max(round(s), 0.0), 255.0))
+
+
+@numba.njit(cache=True, nogil=True)
+def _meter(image, mh, mw, saturated_dn):
+    """(sum of the image, sum of its centre window rows mh..h-mh, cols mw..w-mw, pixels >= saturated_dn)."""
+    h, w = image.shape
+    total = 0
+    centre = 0
+    saturated = 0
+    for r in range(h):
+        row = 0
+        for c in range(w):
+            v = image[r, c]
+            row += v
+            if mh <= r < h - mh and mw <= c < w - mw:
+                centre += v
+            if v >= saturated_dn:
+                saturated += 1
+        total += row
+    return float(total), float(centre), saturated

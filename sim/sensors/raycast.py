@@ -3,8 +3,9 @@
 open3d's `cast_rays` costs about the same per ray whatever the scene, so the renderer casts fewer
 rays. The image is cut into blocks of `block_px` pixels; the rays through the block corners are
 cast. When all four corners of a block hit the same interpolable planar polygon
-(`PlanarSurfaces`), the camera is in front of it, and no other part of the world can lie in
-front of that plane inside the block's bundle of rays, every pixel of the block is intersected
+(`PlanarSurfaces`), every ray of the block meets its plane in front of the camera, and no other
+part of the world can lie in front of that plane inside the block's bundle of rays (or all four
+see the sky and nothing at all lies in the bundle), every pixel of the block is intersected
 with the plane analytically (and checked to land inside the polygon). The occlusion test is
 conservative and exact in float64: each other polygon is projected (clipped at the camera) and
 tested for overlap with the block's bounding rectangle of ray slopes (x/z, y/z), then for depth
@@ -27,6 +28,7 @@ from sim.world import BridgeWorld
 from sim.world.world import MISS
 
 _Z_NEAR_M = 1e-6  # occluders are clipped this far in front of the camera
+_MIN_PLANE_DISTANCE_M = 1e-9  # a camera (almost) in a polygon's plane casts its rays
 _EPS_REL = 1e-6  # relative margin of the depth tests (float64 rounding, with room to spare)
 _EDGE_CAP = MAX_POLYGON_VERTICES + 1  # a convex polygon clipped by one plane gains at most one vertex
 _FILL, _CAST = 1, 0  # block states
@@ -375,7 +377,7 @@ def _interpolate_blocks(
                 continue
             # polygon: 1 / z of its plane is affine in the slopes: is it met nearer than the farthest hit?
             nx, ny, nz, h = plane[c, 0], plane[c, 1], plane[c, 2], plane[c, 3]
-            if abs(h) < 1e-12:
+            if abs(h) <= _MIN_PLANE_DISTANCE_M:
                 return True
             if h > 0:
                 kmax = (nz + max(nx * x0, nx * x1) + max(ny * y0, ny * y1)) / h
@@ -417,10 +419,15 @@ def _interpolate_blocks(
                             own = -1
                     if own == -2:
                         state = _FILL
-                    elif own >= 0 and plane[own, 3] < 0.0:  # camera in front of the plane
+                    elif own >= 0 and abs(plane[own, 3]) > _MIN_PLANE_DISTANCE_M:
+                        # 1 / z of the plane is affine in the slopes: every ray of the rectangle meets it
+                        # in front if it does at the corners; the farthest hit is at a corner too.
                         x0, x1, y0, y1 = rect[j, i, 0], rect[j, i, 1], rect[j, i, 2], rect[j, i, 3]
-                        nx, ny, nz = plane[own, 0], plane[own, 1], plane[own, 2]
-                        invz = (nz + max(nx * x0, nx * x1) + max(ny * y0, ny * y1)) / plane[own, 3]
+                        nx, ny, nz, h = plane[own, 0], plane[own, 1], plane[own, 2], plane[own, 3]
+                        if h < 0.0:
+                            invz = (nz + max(nx * x0, nx * x1) + max(ny * y0, ny * y1)) / h
+                        else:
+                            invz = (nz + min(nx * x0, nx * x1) + min(ny * y0, ny * y1)) / h
                         if invz > 0.0:
                             state = _FILL
                     own_b[j - ja, i - ia], invz_b[j - ja, i - ia], state_b[j - ja, i - ia] = own, invz, state

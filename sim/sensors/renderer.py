@@ -96,7 +96,8 @@ class StereoRenderer:
                     acc[i] += r_k[i]
             rad = [a / samples for a in acc]
         t1, c1 = time.perf_counter(), time.process_time()
-        self.response.prime(np.concatenate(rad))
+        if not self.response.primed:
+            self.response.prime(rad)
         out = {}
         h, w = self.calibrations[cams[0]].height, self.calibrations[cams[0]].width
         metered = []

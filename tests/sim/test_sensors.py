@@ -7,12 +7,16 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from flightlog import import_open3d
 from sim.sensors import StereoConfig, StereoRenderer
 from sim.sensors.camera import CameraRays
 from sim.sensors.head import head_state
 from sim.sensors.imu import ImuConfig, ImuModel
+from sim.sensors.raycast import PrimaryRayCaster
+from sim.sensors.surfaces import PlanarSurfaces
 from sim.sensors.trajectory import ScriptedTrajectory
-from sim.world import BridgeWorld
+from sim.world import BridgeWorld, WorldConfig
+from sim.world.world import MISS
 
 
 @pytest.fixture(scope="module")
@@ -306,3 +310,150 @@ def test_scaled_cameras_keep_the_field_of_view():
     corner = np.array([[0.3, -0.2, 1.0]])
     np.testing.assert_allclose((c_half.project(corner) + 0.5) * 2, c_full.project(corner) + 0.5, atol=1e-9)
     np.testing.assert_array_equal(c_half.T_body_cam, c_full.T_body_cam)
+
+
+# ------------------------------------------------------------ sparse primary rays
+def _free_head_poses(world: BridgeWorld, n: int, seed: int) -> list[np.ndarray]:
+    """Random head poses around and under the bridge, outside every element, some close to a face."""
+    rng = np.random.default_rng(seed)
+    deck = world.element("deck")
+    poses = []
+    while len(poses) < n:
+        if len(poses) % 3 == 2:  # close-up of a random face point, slanted
+            f = world.faces[int(rng.integers(len(world.faces)))]
+            if f.material != "concrete":
+                continue
+            target = f.to_world(np.array(rng.uniform(0, f.size_u_m)), np.array(rng.uniform(0, f.size_v_m)))
+            p = target + rng.uniform(0.3, 2.0) * f.normal + rng.normal(0, 0.3, 3)
+            look = target - p
+        else:
+            p = np.array(
+                [
+                    rng.uniform(deck.x0 - 6, deck.x1 + 6),
+                    rng.uniform(deck.y0 - 8, deck.y1 + 8),
+                    rng.uniform(0.3, deck.z1 + 4),
+                ]
+            )
+            look = rng.normal(size=3)
+        if any(el.contains(p, 0.2)[0] for el in world.elements):
+            continue
+        yaw = np.arctan2(look[1], look[0])
+        pitch = -np.arctan2(look[2], np.hypot(look[0], look[1]))
+        T = np.eye(4)
+        T[:3, :3] = Rotation.from_euler("ZY", [yaw, np.clip(pitch, -1.5, 1.5)]).as_matrix()
+        T[:3, 3] = p
+        poses.append(T)
+    return poses
+
+
+def _faces_of(world, triangle: np.ndarray) -> np.ndarray:
+    return np.where(triangle == MISS, -1, world.tri_face[np.minimum(triangle, len(world.tri_face) - 1)])
+
+
+@pytest.mark.parametrize("seed", [0, 7])
+def test_sparse_casting_equals_casting_every_pixel(world, seed):
+    """Interpolated pixels hit the same face at the same distance as casting each pixel would."""
+    w = world if seed == 0 else BridgeWorld(WorldConfig.for_seed(seed))
+    cfg = StereoConfig().scaled(0.5)
+    rays = {n: CameraRays(c) for n, c in cfg.calibrations().items()}
+    every = PrimaryRayCaster(w, rays, block_px=1)
+    cast_share = []
+    for block in (4, 8):
+        sparse = PrimaryRayCaster(w, rays, block_px=block)
+        for T in _free_head_poses(w, 24, seed + block):
+            poses = {n: T @ c.T_body_cam for n, c in cfg.calibrations().items()}
+            a, b = sparse.cast(poses), every.cast(poses)
+            cast_share.append(sparse.rays_cast / sum(len(r.z) for r in rays.values()))
+            for n in poses:
+                fa, fb = _faces_of(w, a[n].triangle), _faces_of(w, b[n].triangle)
+                # a ray exactly through an edge shared by two faces may go either way
+                assert np.count_nonzero(fa != fb) <= 2, (block, n, T[:3, 3])
+                hit = (fa == fb) & (fa >= 0)
+                np.testing.assert_allclose(a[n].t_hit[hit], b[n].t_hit[hit], rtol=0, atol=2e-5)
+    assert np.median(cast_share) < 0.5  # and most pixels were interpolated
+
+
+class _MeshWorld:
+    """The part of BridgeWorld the ray caster uses, for a hand-made mesh (one face per part)."""
+
+    def __init__(self, parts: list[tuple[np.ndarray, np.ndarray]]):
+        o3d = import_open3d()
+        self.vertices = np.concatenate([v for v, _ in parts])
+        offsets = np.cumsum([0] + [len(v) for v, _ in parts[:-1]])
+        self.triangles = np.concatenate([t + o for (_, t), o in zip(parts, offsets, strict=True)])
+        self.tri_face = np.concatenate([np.full(len(t), k, np.int32) for k, (_, t) in enumerate(parts)])
+        mesh = o3d.t.geometry.TriangleMesh()
+        mesh.vertex.positions = o3d.core.Tensor(self.vertices.astype(np.float32))
+        mesh.triangle.indices = o3d.core.Tensor(self.triangles.astype(np.int32))
+        self.scene = o3d.t.geometry.RaycastingScene()
+        self.scene.add_triangles(mesh)
+
+    def cast_rays_first(self, rays):
+        res = self.scene.cast_rays(import_open3d().core.Tensor.from_numpy(np.ascontiguousarray(rays)))
+        return res["t_hit"].numpy(), res["primitive_ids"].numpy()
+
+
+def _box(lo, hi) -> tuple[np.ndarray, np.ndarray]:
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    v = np.array([[(hi if b >> k & 1 else lo)[k] for k in range(3)] for b in range(8)])
+    quads = [(0, 2, 3, 1), (4, 5, 7, 6), (0, 1, 5, 4), (2, 6, 7, 3), (0, 4, 6, 2), (1, 3, 7, 5)]
+    t = np.array([[a, b, c] for a, b, c, d in quads] + [[a, c, d] for a, b, c, d in quads])
+    return v, t
+
+
+def test_thin_and_small_occluders_inside_a_block_are_not_missed():
+    """A wire thinner than a pixel and a box smaller than a block, in front of a wall, between the rays
+    through the block corners: the interpolation must notice them."""
+    wall = (np.array([[-5.0, -5, 6], [5, -5, 6], [-5, 5, 6], [5, 5, 6]]), np.array([[0, 1, 3], [0, 3, 2]]))
+    wire = _box([-3, 0.1001, 2.0], [3, 0.1031, 2.003])  # 3 mm at 2 m: under a pixel (4.4 mm)
+    pebble = _box([0.3, -0.3, 3.0], [0.32, -0.28, 3.02])  # 2 cm at 3 m: 3 px
+    slab = _box([-0.45, 0.31, 4.0], [-0.3, 0.33, 5.0])  # seen edge-on, 2 cm wide
+    w = _MeshWorld([wall, wire, pebble, slab])
+    cal = StereoConfig().calibrations()["cam0"]
+    rays = {"cam0": CameraRays(cal)}
+    T = np.eye(4)  # the camera at the origin looking along +z at the wall
+    every = PrimaryRayCaster(w, rays, block_px=1).cast({"cam0": T})["cam0"]
+    for block in (8, 16):
+        sparse = PrimaryRayCaster(w, rays, block_px=block)
+        got = sparse.cast({"cam0": T})["cam0"]
+        fa, fb = _faces_of(w, got.triangle), _faces_of(w, every.triangle)
+        for face in (1, 2, 3):
+            assert np.count_nonzero(fb == face) > 4  # each occluder is seen by some pixels
+        np.testing.assert_array_equal(fa, fb)
+        hit = fb >= 0
+        np.testing.assert_allclose(got.t_hit[hit], every.t_hit[hit], rtol=0, atol=2e-5)
+        assert sparse.rays_cast < 0.25 * len(got.t_hit)  # the open wall was interpolated
+
+
+def test_planar_surfaces_of_the_bridge(world):
+    s = PlanarSurfaces.from_mesh(world.vertices, world.triangles, world.tri_face)
+    spall_faces = {sp.face for sp in world.spalls}
+    for f in world.faces:
+        tris = np.nonzero(world.tri_face == f.index)[0]
+        comps = set(s.tri_component[tris]) - {-1}
+        if f.material == "rebar":
+            assert not comps  # curved: occluder groups only
+            continue
+        if f.material == "ground":
+            assert comps  # planar pieces along the stream banks
+            continue
+        rects = []
+        for c in comps:
+            u, v = f.to_surface(s.polygon[c, : s.polygon_size[c]])
+            rects.append((u.min(), u.max(), v.min(), v.max()))
+        # one polygon is the face's rectangle, with the holes of its spall depressions covered
+        rects.sort(key=lambda r: (r[1] - r[0]) * (r[3] - r[2]))
+        np.testing.assert_allclose(rects[-1], [0, f.size_u_m, 0, f.size_v_m], atol=1e-7, err_msg=f.name)
+        if f.index in spall_faces:  # the depressions' facets are not interpolated; flat rims may be
+            assert np.count_nonzero(s.tri_component[tris] < 0) > 0
+            boxes = [sp.bbox(pad_m=3 * sp.mesh_step_m) for sp in world.spalls if sp.face == f.index]
+            for u0, u1, v0, v1 in rects[:-1]:
+                assert any(b[0] <= u0 and u1 <= b[2] and b[1] <= v0 and v1 <= b[3] for b in boxes), f.name
+        else:
+            assert len(rects) == 1, f.name
+    # every spall depression lies in an occluder group's box
+    lo, hi = s.group_box[:, 0], s.group_box[:, 1]
+    for sp in world.spalls:
+        f = world.faces[sp.face]
+        c = f.to_world(np.array(sp.center_uv_m[0]), np.array(sp.center_uv_m[1]), 0.002)
+        assert np.any(np.all((lo <= c + 1e-9) & (c - 1e-9 <= hi), axis=1)), sp.id
