@@ -7,6 +7,14 @@
 benchmarks). The stereo matcher lives in registration.stereo, calibration in registration.calibration.
 """
 
+# Stereo depth and calibration (registration.stereo, registration.calibration).
+from registration.calibration import (
+    CalibrationConfig,
+    Chessboard,
+    StereoCalibrationResult,
+    calibrate_stereo,
+    write_sensor_yamls,
+)
 from registration.config import (
     DepthConfig,
     FusionConfig,
@@ -24,10 +32,33 @@ from registration.fusion import SurfaceMap
 from registration.georef import GeoAnchor, anchor_of
 from registration.measure import DefectMeasurement
 from registration.pipeline import RegistrationResult, register
+from registration.stereo import (
+    LeftImageDepth,
+    StereoConfig,
+    StereoDepth,
+    StereoDepthEstimator,
+    StereoRectifier,
+)
+
+# The learned depth-error model (registration.depth_error) pulls in scikit-learn: loaded on first use.
+_DEPTH_ERROR = ("DepthErrorConfig", "DepthErrorModel", "build_dataset", "run_study")
+
+
+def __getattr__(name: str):
+    if name in _DEPTH_ERROR:
+        import registration.depth_error as depth_error
+
+        return getattr(depth_error, name)
+    raise AttributeError(f"module 'registration' has no attribute {name!r}")
+
 
 __all__ = [
+    "CalibrationConfig",
+    "Chessboard",
     "DefectMeasurement",
     "DepthConfig",
+    "DepthErrorConfig",
+    "DepthErrorModel",
     "DetectionEvidence",
     "Evaluation",
     "EvaluationConfig",
@@ -36,19 +67,29 @@ __all__ = [
     "GeometricConfig",
     "GeorefConfig",
     "ImageEvidence",
+    "LeftImageDepth",
     "MeasureConfig",
     "OracleEvidence",
     "RegionConfig",
     "RegistrationConfig",
     "RegistrationResult",
+    "StereoCalibrationResult",
+    "StereoConfig",
+    "StereoDepth",
+    "StereoDepthEstimator",
+    "StereoRectifier",
     "SurfaceMap",
     "VoteConfig",
     "anchor_of",
+    "build_dataset",
+    "calibrate_stereo",
     "evaluate",
     "register",
+    "run_study",
     "write_csv",
     "write_geojson",
     "write_map_ply",
     "write_outputs",
+    "write_sensor_yamls",
     "write_summary",
 ]

@@ -116,6 +116,81 @@ def stereo(
     console.print(f"wrote {paths[0]}, {paths[1]} and the report in {out}")
 
 
+def sim_target_frames(
+    n_frames: int = 30,
+    seed: int = 0,
+    scale: float = 0.5,
+    distance_m: tuple[float, float] = (1.5, 4.0),
+    incidence_deg: tuple[float, float] = (0.0, 50.0),
+    progress=None,
+):
+    """Calibration frames rendered by sim/sensors: the head in front of the bridge's pier faces (flat
+    concrete) at Latin-hypercube samples of distance, incidence and position on the face, with the
+    simulator's auto-exposure adapting from frame to frame. Returns registration DepthFrames with the
+    simulator's ground-truth depth. (registration/ must not import sim/, so this lives here.)"""
+    import numpy as np
+    from scipy.spatial.transform import Rotation
+    from scipy.stats import qmc
+
+    from registration.depth_error import DepthFrame
+    from sim.sensors import StereoConfig, StereoRenderer
+    from sim.world import BridgeWorld, WorldConfig
+
+    world = BridgeWorld(WorldConfig.for_seed(seed))
+    renderer = StereoRenderer(world, StereoConfig().scaled(scale), seed=seed)
+    cam0, cam1 = renderer.calibrations["cam0"], renderer.calibrations["cam1"]
+    faces = [f for f in world.faces if f.kind == "pier" and min(f.size_u_m, f.size_v_m) >= 2.0]
+    if not faces:
+        raise ValueError("the simulated world has no pier face of 2 m or more to calibrate on")
+    samples = qmc.LatinHypercube(d=5, seed=seed).random(4 * n_frames)
+    rng = np.random.default_rng(seed)
+    frames = []
+    try:
+        for k, (a, b, c, d, e) in enumerate(samples):
+            if len(frames) == n_frames:
+                break
+            face = faces[k % len(faces)]
+            dist = distance_m[0] + a * (distance_m[1] - distance_m[0])
+            inc = np.deg2rad(incidence_deg[0] + b * (incidence_deg[1] - incidence_deg[0]))
+            azimuth = 2 * np.pi * c  # direction of the tilt: horizontal (yaw) and vertical (pitch) parts
+            target = face.to_world(
+                np.array(0.5 + d * (face.size_u_m - 1.0)), np.array(1.0 + e * (face.size_v_m - 2.0))
+            )
+            yaw0 = np.arctan2(-face.normal[1], -face.normal[0])
+            yaw, pitch = yaw0 + inc * np.cos(azimuth), inc * np.sin(azimuth)
+            R = Rotation.from_euler("ZY", [yaw, -pitch]).as_matrix()  # head x forward, earth-level
+            p_head = target - dist * R[:, 0]
+            if p_head[2] < 0.5 or any(el.contains(p_head, 0.4)[0] for el in world.elements):
+                continue
+            T_world_head = np.eye(4)
+            T_world_head[:3, :3], T_world_head[:3, 3] = R, p_head
+            views = renderer.render(T_world_head)
+            depth = views["cam0"].depth_m
+            if np.mean(depth > 0) < 0.5:
+                continue
+            frames.append(
+                DepthFrame(
+                    f"sim{seed}:{len(frames):03d}",
+                    views["cam0"].image,
+                    views["cam1"].image,
+                    depth,
+                    cam0,
+                    cam1,
+                    truth={
+                        "distance_m": float(dist),
+                        "incidence_deg": float(np.rad2deg(inc)),
+                        "face": face.name,
+                    },
+                )
+            )
+            if progress is not None:
+                progress()
+    finally:
+        renderer.close()
+    rng.shuffle(frames)
+    return frames
+
+
 def register(app: typer.Typer) -> None:
     """Add this stage's commands to `app`."""
     app.add_typer(calibrate_app, name="calibrate")
@@ -131,7 +206,10 @@ def depth_error(
         typer.Option(help="flight log(s) with ground-truth depth (repeatable); default: synthetic"),
     ] = None,
     every_nth: Annotated[int, typer.Option(help="use every n-th stereo frame of the logs")] = 5,
-    frames: Annotated[int, typer.Option(help="synthetic calibration frames (when no --log)")] = 40,
+    frames: Annotated[int, typer.Option(help="calibration frames to render (when no --log)")] = 40,
+    sim: Annotated[
+        bool, typer.Option(help="render the frames with sim/sensors (pier faces) instead")
+    ] = False,
     scale: Annotated[float, typer.Option(help="synthetic image scale (1 = 752x480)")] = 1.0,
     seed: Annotated[int, typer.Option(help="seed of the synthetic sweep")] = 0,
     config: Annotated[Path | None, typer.Option(help="DepthErrorConfig YAML")] = None,
@@ -178,6 +256,10 @@ def depth_error(
                 source = [f for p in log for f in frames_from_log(p, every_nth=every_nth)]
             except LogError as exc:
                 _fail(str(exc))
+        elif sim:
+            task = progress.add_task("rendering simulator frames", total=frames)
+            source = sim_target_frames(frames, seed, scale, progress=lambda: progress.advance(task))
+            task = progress.add_task("measuring frames", total=len(source))
         else:
             task = progress.add_task("rendering calibration frames", total=frames)
             source = flat_target_frames(sweep, progress=lambda: progress.advance(task))
@@ -208,7 +290,7 @@ def depth_error(
             held.predict(ds.columns(chosen.features)[test]), cfg.model.target, test
         )
         trials = []
-        if recess and not log:
+        if recess and not log and not sim:
             poses = [
                 TargetPose(d, np.deg2rad(a), 0.3 * i)
                 for i, (d, a) in enumerate([(1.5, 10), (2.0, 25), (2.5, 5), (3.0, 35), (3.5, 15), (4.0, 30)])
