@@ -13,6 +13,7 @@ camera (p_cam1 = R p_cam0 + t), which is what cv2.stereoCalibrate returns.
 from __future__ import annotations
 
 import logging
+from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -167,27 +168,33 @@ class StereoCalibrator:
     def detect(
         self, pairs: Sequence[ImagePair], progress: Callable[[], None] | None = None
     ) -> list[ViewRecord]:
-        """Detect the board in every image; problems become messages in `ViewRecord.skipped`."""
+        """Detect the board in every image; problems become messages in `ViewRecord.skipped`.
+        Images whose size differs from the most common one are skipped too."""
         views = []
-        size: tuple[int, int] | None = None
         for pair in pairs:
             view = ViewRecord(pair)
             for side, path in (("left", pair.left), ("right", pair.right)):
                 try:
-                    det = detect_board_in_file(path, self.board, self.cfg.detection)
+                    setattr(view, side, detect_board_in_file(path, self.board, self.cfg.detection))
                 except DetectionError as exc:
                     view.skipped.append(f"{exc}; skipped")
-                    continue
-                size = size or det.image_size
-                if det.image_size != size:
-                    view.skipped.append(f"{path}: image size {det.image_size} differs from {size}; skipped")
-                    continue
-                setattr(view, side, det)
-            for msg in view.skipped:
-                log.warning("%s", msg)
             views.append(view)
             if progress is not None:
                 progress()
+        sizes = Counter(d.image_size for v in views for d in (v.left, v.right) if d is not None)
+        if sizes:
+            size = sizes.most_common(1)[0][0]
+            for view in views:
+                for side in ("left", "right"):
+                    det = getattr(view, side)
+                    if det is not None and det.image_size != size:
+                        view.skipped.append(
+                            f"{det.path}: image size {det.image_size} differs from {size}; skipped"
+                        )
+                        setattr(view, side, None)
+        for view in views:
+            for msg in view.skipped:
+                log.warning("%s", msg)
         return views
 
     # ----------------------------------------------------------- calibration

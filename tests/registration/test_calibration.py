@@ -126,6 +126,8 @@ def test_corrupt_and_boardless_images_are_skipped(chessboard_dir, tmp_path, capl
     (tmp_path / "left03.jpg").write_bytes(data[:200])  # truncated: not decodable
     img = cv2.imread(str(tmp_path / "right05.jpg"), cv2.IMREAD_GRAYSCALE)
     cv2.imwrite(str(tmp_path / "right05.jpg"), cv2.GaussianBlur(img, (0, 0), 12))  # no board visible
+    img = cv2.imread(str(tmp_path / "left07.jpg"), cv2.IMREAD_GRAYSCALE)
+    cv2.imwrite(str(tmp_path / "left07.jpg"), cv2.resize(img, (320, 240)))  # another camera's size
     pairs, _ = pair_images(expand_glob(tmp_path / "left*.jpg"), expand_glob(tmp_path / "right*.jpg"))
     cfg = CalibrationConfig(min_views=4)
     with caplog.at_level("WARNING"):
@@ -133,10 +135,11 @@ def test_corrupt_and_boardless_images_are_skipped(chessboard_dir, tmp_path, capl
     text = "\n".join(res.messages)
     assert "left03.jpg: image unreadable or corrupt; skipped" in text
     assert "right05.jpg: no complete 9x6 chessboard found; skipped" in text
+    assert "left07.jpg: image size (320, 240) differs from (640, 480); skipped" in text
     assert "left03.jpg" in caplog.text and "right05.jpg" in caplog.text
     used = {v.pair.left.name for v in res.views if v.used_in_stereo}
-    assert "left03.jpg" not in used and "left05.jpg" not in used
-    assert len(used) >= 5
+    assert not used & {"left03.jpg", "left05.jpg", "left07.jpg"}
+    assert len(used) >= 4
     assert res.rms_px < 0.5
     # left05 alone still helps the left intrinsics.
     assert next(v for v in res.views if v.pair.left.name == "left05.jpg").mono_rms_px[0] is not None
