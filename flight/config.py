@@ -4,12 +4,29 @@ that work for the simulator's quadrotor and camera. All of it loads from one YAM
     planner: {gsd_mm: 3.0, min_clearance_m: 1.0, ...}
     vehicle: {battery_capacity_mah: 5000, ...}
     link: {item_timeout_s: 1.0, ...}
+
+Part of a structure: `planner.elements` selects elements by name, shell pattern or kind
+(`[pier1]`, `["pier*"]`, `[girder]`), `planner.faces` their faces (`walls`, `underside`, the
+compass direction a wall faces: `north` .. `west` or `+x` .. `-y`, or surface names like
+`pier1.wall*`, `deck.underside`), `planner.heights_m` a band of heights (world z, m). The rest
+of the structure is still avoided.
+
+Presets (`planner: {preset: demo}`, `bridgescan plan --preset demo`; fields given beside a
+preset override it):
+
+- `full` (the default): every surface of the structure.
+- `demo`: the end-to-end demo's short flight (110 s take-off to landing in the SITL on the sim's
+  default bridge, 90 m): the four faces of pier1 between 0.6 and 2.6 m up, in three
+  structure-scan loops at 1.5 m/s, and the first loop flown again at the end, so the flight sees
+  its start again and loop closure has something to close (each loop also comes back round
+  to where it began, 0.7 m lower). An underside pass does not fit in that time: the cap's
+  underside is 5 m up, and the deck's 7 m.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
@@ -51,15 +68,39 @@ class VehicleConfig(_Model):
         return self.battery_energy_wh * (1.0 - self.reserve_fraction)
 
 
+PLANNER_PRESETS: dict[str, dict[str, Any]] = {
+    "full": {},
+    "demo": {
+        "elements": ["pier1"],
+        "faces": ["walls"],
+        "heights_m": (0.6, 2.6),
+        "revisit_first_layer": True,
+        "inspection_speed_m_s": 1.5,
+        "corner_step_deg": 45.0,
+        "gap_fill": False,
+    },
+}
+
+
 class PlannerConfig(_Model):
     """What to achieve and the rules to keep while planning an inspection."""
 
-    # image quality: target GSD (standoff = standoff_fraction * gsd * f), or a fixed standoff
+    preset: str = "full"  # PLANNER_PRESETS: defaults for the other fields (those given override it)
+    # what to inspect (None: everything with inspect: true); see the module docstring
+    elements: list[str] | None = None
+    faces: list[str] | None = None
+    heights_m: tuple[float, float] | None = None  # only what lies between these heights (world z)
+
+    # image quality: target GSD (standoff = standoff_fraction * gsd * f), or a fixed standoff.
+    # The GSD is the worst pixel footprint through the lens distortion; a barrel lens's edge pixels
+    # are coarser, so flying a little closer than gsd * f leaves more of each image sharp enough
+    # (the sim camera at 3 mm/px: 1.17 m, about 1.05 x 1.05 m of each image, against 0.67 x 0.65 m
+    # at 1.30 m). The overlaps are of that sharp part.
     gsd_mm: float | None = Field(3.0, gt=0)
     standoff_m: float | None = Field(None, gt=0)
-    standoff_fraction: float = Field(0.95, gt=0.1, le=1.0)  # margin for tracking error
-    front_overlap: float = Field(0.8, ge=0.0, lt=1.0)
-    side_overlap: float = Field(0.6, ge=0.0, lt=1.0)
+    standoff_fraction: float = Field(0.85, gt=0.1, le=1.0)
+    front_overlap: float = Field(0.7, ge=0.0, lt=1.0)
+    side_overlap: float = Field(0.3, ge=0.0, lt=1.0)
     max_incidence_deg: float = Field(60.0, gt=0.0, lt=90.0)
     min_views: int = Field(2, ge=1)
     # safety
@@ -80,6 +121,7 @@ class PlannerConfig(_Model):
     home_enu_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # take-off point in the world frame
     # structure scan (QGroundControl's Structure Scan)
     start_from_top: bool = False
+    revisit_first_layer: bool = False  # fly each scan's first layer again at its end (loop closure)
     entrance_altitude_m: float | None = Field(None, gt=0)  # enter and leave each element scan from here
     corner_step_deg: float = Field(30.0, gt=1.0, le=90.0)  # arc waypoints around convex corners
     pass_extension_fraction: float = Field(0.25, ge=0.0)  # passes run past face ends by this x footprint
@@ -96,6 +138,21 @@ class PlannerConfig(_Model):
     corner_pointing: Literal["yaw", "roi"] = "yaw"
     capture_command: Literal["trigger_distance", "image_start_capture"] = "trigger_distance"
     end_action: Literal["land", "rtl"] = "land"
+
+    @model_validator(mode="before")
+    @classmethod
+    def _apply_preset(cls, data: Any) -> Any:
+        if not isinstance(data, dict) or "preset" not in data:
+            return data
+        name = data["preset"]
+        if name not in PLANNER_PRESETS:
+            raise ValueError(f"preset: unknown '{name}' (presets: {', '.join(PLANNER_PRESETS)})")
+        return {**PLANNER_PRESETS[name], **data}
+
+    @classmethod
+    def from_preset(cls, name: str, **fields: Any) -> PlannerConfig:
+        """The preset's configuration, with `fields` on top."""
+        return cls.model_validate({"preset": name, **fields})
 
     @model_validator(mode="after")
     def _gsd_or_standoff(self) -> PlannerConfig:

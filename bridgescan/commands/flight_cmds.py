@@ -40,13 +40,28 @@ def plan_cmd(
     ] = False,
     firmware: Annotated[str | None, typer.Option(help="ardupilot | px4")] = None,
     config: Annotated[Path | None, typer.Option(help="YAML with planner/vehicle/link sections")] = None,
+    preset: Annotated[
+        str | None, typer.Option(help="planner preset (flight/config.py): full, or demo (a short flight)")
+    ] = None,
+    elements: Annotated[
+        list[str] | None,
+        typer.Option("--elements", help="inspect only these elements: names, patterns ('pier*') or kinds"),
+    ] = None,
+    faces: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--faces", help="only these faces: walls, underside, north..west, +x..-y, or 'pier1.wall*'"
+        ),
+    ] = None,
 ) -> None:
     """Plan an inspection: structure scans, underside and girder passes, safe transits, sorties;
-    writes the .plan (one per sortie), .waypoints, and the coverage PNG and CSV beside it."""
+    writes the .plan (one per sortie), .waypoints, and the coverage PNG and CSV beside it.
+    `--elements`/`--faces` plan part of the structure (the rest is still avoided)."""
     from rich.console import Console
 
     from flight import (
         FlightConfig,
+        PlannerConfig,
         PlanningError,
         StructureError,
         camera_from_name,
@@ -59,6 +74,8 @@ def plan_cmd(
         s = load_structure(structure)
         cam = camera_from_name(camera)
         cfg = FlightConfig.from_yaml(config) if config is not None else FlightConfig()
+        if preset is not None:
+            cfg.planner = PlannerConfig.from_preset(preset)
         updates = {
             "gsd_mm": gsd,
             "standoff_m": standoff,
@@ -67,6 +84,8 @@ def plan_cmd(
             "side_overlap": side_overlap,
             "inspection_speed_m_s": speed,
             "firmware": firmware,
+            "elements": elements or None,
+            "faces": faces or None,
         }
         pc = cfg.planner.model_dump()
         pc.update({k: v for k, v in updates.items() if v is not None})

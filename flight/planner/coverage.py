@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from flight.planner.context import PlanContext
-from flight.planner.reach import REASONS, Reachability, compute_reachability
+from flight.planner.reach import REASONS, Reachability
 from flight.planner.surfaces import Surface, SurfaceCells
 from flight.planner.views import CameraPoses, count_views
 
@@ -278,11 +278,7 @@ def analyse_coverage(
     ctx: PlanContext, poses: CameraPoses, reach: Reachability | None = None
 ) -> CoverageReport:
     """Coverage of the target cells by camera poses (reachability computed if not given)."""
-    reach = (
-        reach
-        if reach is not None
-        else compute_reachability(ctx.geometry, ctx.camera, ctx.cells, ctx.limits, ctx.cell_element)
-    )
+    reach = reach if reach is not None else ctx.reachability()
     views = count_views(ctx.geometry, ctx.camera, ctx.cells, poses, ctx.criteria)
     pc = ctx.config.planner
     reachable = reach.reachable | (views >= pc.min_views)  # imaged proves reachable

@@ -1,70 +1,138 @@
-"""Gap filling: short extra passes for reachable cells the patterns leave with too few views.
+"""Gap filling: extra passes for reachable cells the patterns leave with too few views.
 
-Greedy set cover. Each round takes the uncovered cell with the most uncovered neighbours,
-builds one short straight strip of images through each of its feasible viewpoints (from the
-reachability analysis), pointing at the cell, flown across the line of sight, and keeps the
-strip that brings the most uncovered area to the required number of views.
+Greedy set cover. Each round takes the uncovered cell with the most uncovered neighbours and,
+through each of its feasible viewpoints (from the reachability analysis), lays a straight
+strip with the camera held on the cell's direction: across the line of sight or vertical, as
+long as it stays feasible (up to MAX_STRIP_HALF_M each way), so one strip can follow a whole
+re-entrant corner with an oblique view. It keeps the strip that brings the most uncovered
+area to the required number of views, cut back to the stretch whose images helped and
+ended where the vehicle may stop.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial import cKDTree
 
 from flight.planner.context import PlanContext
-from flight.planner.passes import Pass, clip_polyline
+from flight.planner.passes import Pass
 from flight.planner.reach import Reachability
+from flight.planner.surfaces import SurfaceCells
 from flight.planner.views import CameraPoses, view_pairs
 
-MAX_CANDIDATES_PER_SEED = 16
+MAX_CANDIDATES_PER_SEED = 6
 NEIGHBOUR_RADIUS_M = 0.75
+MAX_STRIP_HALF_M = 6.0  # how far a gap strip may run each way from its viewpoint
+STOP_SAMPLE_EVERY = 4  # stop places are looked for at every 4th sample of a strip
 
 
-def _strip(
+@dataclass
+class _Line:
+    """A candidate strip: the feasible stretch of a line through viewpoint v."""
+
+    v: np.ndarray  # (3,) the viewpoint
+    d: np.ndarray  # (3,) unit direction
+    s: np.ndarray  # (K,) offsets along d of the samples, increasing, v at 0
+    stop: np.ndarray  # (K,) where the vehicle may stop
+    yaw: float
+    pitch: float
+    half_m: float  # half the sharp footprint: the strip spans at least [-half, half]
+
+    def span(self, lo: float, hi: float) -> tuple[float, float] | None:
+        """The shortest stretch [a, b] with stop ends covering [min(lo, -half), max(hi, half)]."""
+        lo, hi = min(lo, -self.half_m), max(hi, self.half_m)
+        left = self.s[self.stop & (self.s <= lo + 1e-9)]
+        right = self.s[self.stop & (self.s >= hi - 1e-9)]
+        if not len(left) or not len(right):
+            return None
+        return float(left.max()), float(right.min())
+
+    def full_span(self) -> tuple[float, float] | None:
+        """The longest stretch with stop ends around the viewpoint."""
+        if self.span(0.0, 0.0) is None:
+            return None
+        left = self.s[self.stop & (self.s <= -self.half_m + 1e-9)]
+        right = self.s[self.stop & (self.s >= self.half_m - 1e-9)]
+        return float(left.min()), float(right.max())
+
+
+def _line(
     ctx: PlanContext, v: np.ndarray, yaw: float, pitch: float, tangent: np.ndarray, own: frozenset[int]
-) -> Pass | None:
-    """A straight pass through viewpoint v across the line of sight, clipped to what is feasible."""
+) -> _Line | None:
+    """The feasible line through viewpoint v (across the line of sight, else vertical) with
+    the camera on the cell, or None when no such line lets the vehicle stop on both sides."""
     pc = ctx.config.planner
-    fp_w, _ = ctx.camera.footprint_m(ctx.standoff_m)
+    fp_w, _ = ctx.sharp_footprint_m
     if abs(np.cos(pitch)) > 0.2:
         d = np.array([-np.sin(yaw), np.cos(yaw), 0.0])
     else:
         d = np.array([tangent[0], tangent[1], 0.0])
         d /= max(np.linalg.norm(d), 1e-9)
     half = 0.5 * fp_w
+    step = pc.clearance_sample_m  # samples keep min clearance + step: the segments keep half a step more
+    s = np.arange(-MAX_STRIP_HALF_M, MAX_STRIP_HALF_M + 1e-9, step)
+    centre = int(np.argmin(np.abs(s)))
+    s = s - s[centre]
+    for direction in (d, np.array([0.0, 0.0, 1.0])):
+        p = v + s[:, None] * direction
+        ok = ctx.feasible_path(p)
+        if not ok[centre]:
+            continue
+        bad = np.flatnonzero(~ok)
+        lo = bad[bad < centre].max() + 1 if np.any(bad < centre) else 0
+        hi = bad[bad > centre].min() - 1 if np.any(bad > centre) else len(s) - 1
+        stop = np.zeros(hi + 1 - lo, dtype=bool)
+        probe = np.unique(np.r_[np.arange(0, hi + 1 - lo, STOP_SAMPLE_EVERY), hi - lo])
+        stop[probe] = ctx.feasible(p[lo : hi + 1][probe], own)
+        line = _Line(v, direction, s[lo : hi + 1], stop, yaw, pitch, half)
+        if line.full_span() is not None:
+            return line
+    return None
+
+
+def _strip(ctx: PlanContext, line: _Line, a: float, b: float, own: frozenset[int]) -> Pass:
+    pc = ctx.config.planner
+    fp_w = 2.0 * line.half_m
     trigger = max(
         fp_w * (1.0 - pc.front_overlap), ctx.camera.min_trigger_interval_s * pc.inspection_speed_m_s, 0.05
     )
-    best = None
-    for direction in (d, np.array([0.0, 0.0, 1.0])):
-        line = np.array([v - half * direction, v + half * direction])
-        runs = clip_polyline(
-            line, lambda q: ctx.feasible(q, own), step_m=pc.clearance_sample_m / 2, min_length_m=2 * trigger
-        )
-        for pts, _seg in runs:
-            a, b = pts[0], pts[-1]
-            ab = b - a
-            t = float(np.dot(v - a, ab) / max(np.dot(ab, ab), 1e-12))
-            if -1e-6 <= t <= 1 + 1e-6:
-                best = np.array([a, b])
-                break
-        if best is not None:
-            break
-    if best is None:
-        return None
     return Pass(
         name="gap",
         group="gap",
         layer=0,
-        points=best,
-        yaw=[yaw],
-        pitch=[pitch],
+        points=np.array([line.v + a * line.d, line.v + b * line.d]),
+        yaw=[line.yaw],
+        pitch=[line.pitch],
         roi=np.full((1, 3), np.nan),
         trigger_m=trigger,
         speed_m_s=pc.inspection_speed_m_s,
         kind="gap",
         own=own,
     )
+
+
+def _helpful_span(
+    ctx: PlanContext,
+    line: _Line,
+    strip: Pass,
+    sub: SurfaceCells,
+    tree: cKDTree,
+    need_views: np.ndarray,
+) -> tuple[float, float] | None:
+    """The stretch of a strip whose images bring cells to the required views, with stop ends."""
+    poses = strip.camera_poses(0)
+    pi, ci, _ = view_pairs(ctx.geometry, ctx.camera, sub, poses, ctx.criteria, tree=tree)
+    if len(pi) == 0:
+        return None
+    add = np.bincount(ci, minlength=len(sub))
+    done = add >= need_views
+    useful = np.unique(pi[done[ci]])
+    if len(useful) == 0:
+        return None
+    along = (poses.p[useful] - line.v) @ line.d
+    return line.span(float(along.min()), float(along.max()))
 
 
 def fill_gaps(ctx: PlanContext, reach: Reachability, views: np.ndarray, start_index: int = 0) -> list[Pass]:
@@ -88,13 +156,14 @@ def fill_gaps(ctx: PlanContext, reach: Reachability, views: np.ndarray, start_in
         tree = cKDTree(sub.p)
         counts = np.array([len(x) for x in tree.query_ball_point(cells.p[open_cells], NEIGHBOUR_RADIUS_M)])
         seed = int(open_cells[int(np.argmax(counts))])
-        own = frozenset({ctx.element_index(ctx.surfaces[int(cells.surface[seed])].element)})
+        own = ctx.own_group(ctx.element_index(ctx.surfaces[int(cells.surface[seed])].element))
         cand = order[bounds[seed] : bounds[seed + 1]]
         if len(cand) > MAX_CANDIDATES_PER_SEED:
             cand = rng.choice(cand, MAX_CANDIDATES_PER_SEED, replace=False)
+        lines: list[_Line] = []
         strips: list[Pass] = []
         for k in cand:
-            s = _strip(
+            line = _line(
                 ctx,
                 reach.cand_p[k],
                 float(reach.cand_yaw[k]),
@@ -102,8 +171,9 @@ def fill_gaps(ctx: PlanContext, reach: Reachability, views: np.ndarray, start_in
                 cells.t1[seed],
                 own,
             )
-            if s is not None:
-                strips.append(s)
+            if line is not None:
+                lines.append(line)
+                strips.append(_strip(ctx, line, *line.full_span(), own))
         tried[seed] = True
         if not strips:
             continue
@@ -123,9 +193,10 @@ def fill_gaps(ctx: PlanContext, reach: Reachability, views: np.ndarray, start_in
         j = int(np.argmax(gains))
         if gains[j] <= 0:
             continue
-        best = strips[j]
-        hit = ci[src == j]
-        views[need_idx] += np.bincount(hit, minlength=len(sub))
+        span = _helpful_span(ctx, lines[j], strips[j], sub, tree, pc.min_views - views[need_idx])
+        best = _strip(ctx, lines[j], *span, own) if span is not None else strips[j]
+        _, bc, _ = view_pairs(ctx.geometry, ctx.camera, sub, best.camera_poses(0), ctx.criteria, tree=tree)
+        views[need_idx] += np.bincount(bc, minlength=len(sub))
         need = reach.reachable & (views < pc.min_views)
         best.name = f"gap {start_index + len(out) + 1}"
         best.group = f"gap:{start_index + len(out) + 1}"

@@ -18,6 +18,22 @@ from flight.structure import Element, Structure
 from flightlog import import_open3d
 
 COARSE_STEP_M = 0.5
+JOIN_TOL_M = 1e-6
+OVERLAP_SAMPLES = 24  # per axis, for the footprint overlap test
+
+
+def _footprints_overlap(a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether two footprint polygons share some area (not just an edge): a grid over their
+    common bounding box with a point strictly inside both."""
+    lo = np.maximum(a.min(axis=0), b.min(axis=0))
+    hi = np.minimum(a.max(axis=0), b.max(axis=0))
+    if np.any(hi - lo <= 1e-9):
+        return False
+    t = (np.arange(OVERLAP_SAMPLES) + 0.5) / OVERLAP_SAMPLES
+    X, Y = np.meshgrid(lo[0] + t * (hi[0] - lo[0]), lo[1] + t * (hi[1] - lo[1]))
+    pts = np.column_stack([X.ravel(), Y.ravel()])
+    inside = MplPath(a).contains_points(pts, radius=-1e-9) & MplPath(b).contains_points(pts, radius=-1e-9)
+    return bool(np.any(inside))
 
 
 def triangulate_polygon(xy: np.ndarray) -> np.ndarray:
@@ -92,6 +108,10 @@ class StructureGeometry:
         self._geom_to_element: dict[int, int] = {}
         self._paths: list[MplPath] = []
         self._z: list[tuple[float, float]] = []
+        self._xy_lo = np.array([el.footprint_xy.min(axis=0) for el in structure.elements])
+        self._xy_hi = np.array([el.footprint_xy.max(axis=0) for el in structure.elements])
+        self._z_lo = np.array([el.base_z_m for el in structure.elements])
+        self._z_hi = np.array([el.top_z_m for el in structure.elements])
         for i, el in enumerate(structure.elements):
             verts, tris = prism_mesh(el)
             gid = self.scene.add_triangles(
@@ -116,16 +136,26 @@ class StructureGeometry:
         default); `margin_m` > 0 grows the elements (approximately, via radius) by that much."""
         p = np.asarray(p, dtype=np.float64).reshape(-1, 3)
         out = np.full(len(p), -1, dtype=np.int64)
-        for i, (path, (z0, z1)) in enumerate(zip(self._paths, self._z, strict=True)):
-            if elements is not None and i not in elements:
-                continue
-            zin = (p[:, 2] >= z0 - margin_m) & (p[:, 2] <= z1 + margin_m)
-            if not np.any(zin):
-                continue
-            cand = np.flatnonzero(zin & (out < 0))
+        if len(p) == 0:
+            return out
+        m = margin_m
+        near = (  # (N, E): inside each element's bounding box (grown by the margin)
+            (p[:, None, 2] >= self._z_lo[None] - m)
+            & (p[:, None, 2] <= self._z_hi[None] + m)
+            & (p[:, None, 0] >= self._xy_lo[None, :, 0] - m)
+            & (p[:, None, 0] <= self._xy_hi[None, :, 0] + m)
+            & (p[:, None, 1] >= self._xy_lo[None, :, 1] - m)
+            & (p[:, None, 1] <= self._xy_hi[None, :, 1] + m)
+        )
+        if elements is not None:
+            keep = np.zeros(len(self._paths), dtype=bool)
+            keep[list(elements)] = True
+            near &= keep[None]
+        for i in np.flatnonzero(near.any(axis=0)):
+            cand = np.flatnonzero(near[:, i] & (out < 0))
             if len(cand) == 0:
                 continue
-            inside = path.contains_points(p[cand, :2], radius=margin_m * 2 if margin_m > 0 else 0.0)
+            inside = self._paths[i].contains_points(p[cand, :2], radius=m * 2 if m > 0 else 0.0)
             out[cand[inside]] = i
         return out
 
@@ -169,6 +199,22 @@ class StructureGeometry:
 
     def others(self, own: frozenset[int]) -> frozenset[int]:
         return frozenset(range(len(self._meshes))) - own
+
+    def joined(self, i: int) -> frozenset[int]:
+        """Element i and the elements stacked directly on or under it (a girder under the deck, a
+        pier under its cap): their joint is horizontal, so a horizontal pass along it cannot
+        overshoot towards it. Side by side contacts (a deck end against an abutment) do not join."""
+        out = {i}
+        el = self.structure.elements[i]
+        for j, other in enumerate(self.structure.elements):
+            if j == i:
+                continue
+            stacked = (
+                abs(other.base_z_m - el.top_z_m) < JOIN_TOL_M or abs(other.top_z_m - el.base_z_m) < JOIN_TOL_M
+            )
+            if stacked and _footprints_overlap(el.footprint_xy, other.footprint_xy):
+                out.add(j)
+        return frozenset(out)
 
     def height_above_floor(self, p: np.ndarray) -> np.ndarray:
         p = np.asarray(p, dtype=np.float64).reshape(-1, 3)

@@ -31,6 +31,7 @@ class Pass:
     closed: bool = False  # a loop (points[0] == points[-1]) that may start at any vertex
     kind: str = "scan"  # scan | row | gap
     own: frozenset[int] = frozenset()  # elements it images (flown at the standoff, others with margin)
+    start_vertices: tuple[int, ...] | None = None  # closed loops: where the vehicle may stop (None: any)
 
     def __post_init__(self) -> None:
         self.points = np.asarray(self.points, dtype=np.float64).reshape(-1, 3)
@@ -67,7 +68,26 @@ class Pass:
         k = len(self.points) - 1
         order = np.r_[start_vertex:k, 0:start_vertex]
         pts = np.vstack([self.points[order], self.points[order[0]]])
-        return replace(self, points=pts, yaw=self.yaw[order], pitch=self.pitch[order], roi=self.roi[order])
+        starts = (
+            None
+            if self.start_vertices is None
+            else tuple(sorted((v - start_vertex) % k for v in self.start_vertices))
+        )
+        return replace(
+            self,
+            points=pts,
+            yaw=self.yaw[order],
+            pitch=self.pitch[order],
+            roi=self.roi[order],
+            start_vertices=starts,
+        )
+
+    def loop_starts(self) -> np.ndarray:
+        """Vertex indices a closed loop may start (and so stop) at."""
+        k = len(self.points) - 1
+        if self.start_vertices is None:
+            return np.arange(k)
+        return np.asarray(self.start_vertices, dtype=np.int64)
 
     def pointing_at(self, seg: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Yaw and pitch (rad) of the head at points p (N, 3) on segments seg (N,)."""
@@ -103,10 +123,15 @@ FeasibleFn = Callable[[np.ndarray], np.ndarray]
 
 
 def clip_polyline(
-    points: np.ndarray, feasible: FeasibleFn, step_m: float, min_length_m: float
+    points: np.ndarray,
+    feasible: FeasibleFn,
+    step_m: float,
+    min_length_m: float,
+    end_ok: FeasibleFn | None = None,
 ) -> list[tuple[np.ndarray, np.ndarray]]:
     """Maximal feasible runs of a polyline, each as (points (K, 3), source segment of each of
-    its K-1 segments). `feasible` maps sample points (N, 3) to (N,) bools."""
+    its K-1 segments). `feasible` maps sample points (N, 3) to (N,) bools; with `end_ok`, each
+    run is shortened until its two ends pass that stricter test too (where the vehicle stops)."""
     points = np.asarray(points, dtype=np.float64)
     seg_len = np.linalg.norm(np.diff(points, axis=0), axis=1)
     cum = np.concatenate([[0.0], np.cumsum(seg_len)])
@@ -120,6 +145,7 @@ def clip_polyline(
     frac = (s - cum[seg]) / np.maximum(seg_len[seg], 1e-12)
     p = points[seg] + (points[seg + 1] - points[seg]) * frac[:, None]
     ok = np.asarray(feasible(p), dtype=bool)
+    stop_ok = np.asarray(end_ok(p), dtype=bool) & ok if end_ok is not None else ok
     runs = []
     i = 0
     while i < len(s):
@@ -129,25 +155,44 @@ def clip_polyline(
         j = i
         while j + 1 < len(s) and ok[j + 1]:
             j += 1
+        nxt = j + 1
+        ends = np.flatnonzero(stop_ok[i : j + 1]) + i
+        if len(ends) == 0:
+            i = nxt
+            continue
+        i, j = int(ends[0]), int(ends[-1])
         s0, s1 = s[i], s[j]
         if s1 - s0 >= min_length_m:
             inner = np.flatnonzero((cum > s0 + 1e-9) & (cum < s1 - 1e-9))
             pts = [p[i]] + [points[k] for k in inner] + [p[j]]
             segs = [int(seg[i])] + [int(k) for k in inner]
             runs.append((np.array(pts), np.array(segs, dtype=np.int64)))
-        i = j + 1
+        i = nxt
     return runs
+
+
+def trim_ends(
+    pts: np.ndarray, seg: np.ndarray, end_ok: FeasibleFn, step_m: float, min_length_m: float
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """A run (points, source segments) shortened until both its ends pass `end_ok`, or None when
+    what is left is shorter than `min_length_m`."""
+    runs = clip_polyline(pts, lambda q: np.ones(len(q), dtype=bool), step_m, min_length_m, end_ok=end_ok)
+    if not runs:
+        return None
+    inner_pts, inner_seg = runs[0]
+    return inner_pts, seg[inner_seg]
 
 
 def offset_loop(
     footprint: np.ndarray, r: float, z: float, corner_step_rad: float
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Closed path at distance r outside a counter-clockwise footprint, with circular arcs
     around convex corners (QGroundControl's structure scan path).
 
     Returns (points (K+1, 3) with the first repeated at the end, look-at point of each segment
-    (K, 3): the wall point straight across on faces, the corner on arcs, and a flag (K,) that
-    is True on arc segments)."""
+    (K, 3): the wall point straight across on faces, the corner on arcs, a flag (K,) that is
+    True on arc segments, and the two footprint edges (walls) each segment looks at (K, 2):
+    its own wall twice on faces, the walls on both sides of the corner on arcs)."""
     xy = np.asarray(footprint, dtype=np.float64)
     n = len(xy)
     edges = np.roll(xy, -1, axis=0) - xy
@@ -156,6 +201,7 @@ def offset_loop(
     pts: list[np.ndarray] = []
     look: list[np.ndarray] = []
     arc: list[bool] = []
+    walls: list[tuple[int, int]] = []
     # offset edge i runs from xy[i] + r n_i to xy[i+1] + r n_i; corners join edge i-1 to edge i
     starts = xy + r * normals
     ends = np.roll(xy, -1, axis=0) + r * normals
@@ -173,6 +219,7 @@ def offset_loop(
                 pts.append(vertex + r * np.array([np.cos(a), np.sin(a)]))
                 look.append(vertex.copy())
                 arc.append(True)
+                walls.append((prev, i))
             start_i = starts[i]
         elif turn < -1e-9:  # concave corner: the offset edges meet inside the corner
             A = np.column_stack([dirs[prev], -dirs[i]])
@@ -184,10 +231,16 @@ def offset_loop(
         pts.append(start_i)
         look.append(start_i - r * normals[i])
         arc.append(False)
+        walls.append((i, i))
     out = np.array(pts)
     loop = np.vstack([out, out[:1]])
     z_col = np.full((len(loop), 1), z)
-    return np.hstack([loop, z_col]), np.hstack([np.array(look), np.full((len(look), 1), z)]), np.array(arc)
+    return (
+        np.hstack([loop, z_col]),
+        np.hstack([np.array(look), np.full((len(look), 1), z)]),
+        np.array(arc),
+        np.array(walls, dtype=np.int64),
+    )
 
 
 def face_pointing(

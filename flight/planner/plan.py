@@ -29,7 +29,7 @@ from flight.planner.coverage import CoverageReport, analyse_coverage
 from flight.planner.gapfill import fill_gaps
 from flight.planner.passes import Pass
 from flight.planner.patterns import structure_patterns
-from flight.planner.reach import Reachability, compute_reachability
+from flight.planner.reach import Reachability
 from flight.planner.route import Sortie, SortieBuilder, order_passes
 from flight.planner.transit import TransitPlanner
 from flight.planner.views import CameraPoses, count_views
@@ -245,7 +245,7 @@ def plan_inspection(
     step("structure scans and underside rows")
     passes = structure_patterns(ctx)
     step("reachability")
-    reach = compute_reachability(ctx.geometry, camera, ctx.cells, ctx.limits, ctx.cell_element)
+    reach = ctx.reachability()
     if pc.gap_fill:
         step("gap filling")
         poses = CameraPoses.concat([p.camera_poses(i) for i, p in enumerate(passes)])

@@ -1,12 +1,17 @@
 """Which surface cells any camera pose could image at the target GSD while keeping the rules.
 
-For every cell, candidate viewpoints are sampled on a cone of directions about its normal
-(incidence 0 to the limit, eight azimuths) at the longest range the target GSD allows at that
-incidence and halfway down to the minimum clearance. A candidate is feasible when it keeps the
-clearance from the structure, the altitude limits and the gimbal limits, and sees the cell
+For every cell, candidate viewpoints are sampled in the space in front of it: at three
+heights above its plane (just outside the minimum clearance, the standoff, and halfway), each
+straight in front of the cell and offset sideways in eight directions, by half and by nine
+tenths of the largest offset at which the oblique view still holds the target GSD (the range
+squared may not exceed gsd * f * height). The camera points at the cell (its sharpest pixels
+are at the image centre). A candidate is feasible when it keeps the minimum clearance from the
+structure (a pass can always run parallel to the surfaces near it and stop elsewhere, where
+the tracking margin applies), the altitude limits and the gimbal limits, and sees the cell
 unobstructed at or below the target GSD. A cell with no feasible candidate cannot be imaged
 by any plan under these rules: it is reported as unreachable, with the reason that stopped
-its best candidate.
+its best candidate. Oblique views reach cells a square-on view cannot (next to a re-entrant
+corner), as long as the GSD including the incidence holds.
 """
 
 from __future__ import annotations
@@ -34,6 +39,8 @@ class ViewLimits:
     tracking_margin_m: float  # kept on top of min_clearance from the elements not being imaged
     min_altitude_m: float
     max_altitude_z_m: float  # world z
+    sample_step_m: float = 0.0  # clearances must hold with this to spare (the path sampling step)
+    f_px: float = 0.0  # the camera's (smaller) focal length, for the oblique offsets
 
 
 @dataclass
@@ -47,65 +54,51 @@ class Reachability:
     cand_dir: np.ndarray  # (K, 3) unit direction cell -> viewpoint
 
 
-def candidate_directions(max_incidence_rad: float, standoff_m: float, min_clearance_m: float) -> np.ndarray:
-    """(D, 3) directions in the cell frame (t1, t2, n): incidences 0..limit, 8 azimuths."""
-    dirs = [np.array([0.0, 0.0, 1.0])]
-    for theta in np.radians([15.0, 30.0, 45.0, 60.0, 75.0]):
-        if theta > max_incidence_rad + 1e-9 or standoff_m * np.cos(theta) < min_clearance_m:
-            continue
-        for phi in np.radians(np.arange(0.0, 360.0, 45.0)):
-            dirs.append(np.array([np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.cos(theta)]))
-    return np.array(dirs)
+LATERAL_FRACTIONS = (0.5, 0.9)  # of the largest offset that keeps the GSD
+AZIMUTHS_DEG = tuple(range(0, 360, 45))
+HEIGHT_PAD_M = 0.02  # the lowest candidate height above min clearance + sample step
+
+
+def candidate_offsets(limits: ViewLimits) -> np.ndarray:
+    """(D, 3) viewpoint offsets in the cell frame (t1, t2, n), metres: heights above the cell's
+    plane from just outside the minimum clearance up to the standoff, straight in front and
+    sideways (oblique views within the GSD and incidence limits)."""
+    lo = limits.min_clearance_m + limits.sample_step_m + HEIGHT_PAD_M
+    hi = max(limits.standoff_m, lo)
+    gf = limits.gsd_max_m * limits.f_px if limits.f_px > 0 else limits.standoff_m
+    out = []
+    for h in np.unique(np.round([lo, 0.5 * (lo + hi), hi], 6)):
+        out.append([0.0, 0.0, h])
+        reach = float(np.sqrt(max(gf * h - h * h, 0.0)))
+        reach = min(reach, h * np.tan(limits.max_incidence_rad))
+        for frac in LATERAL_FRACTIONS:
+            lat = frac * reach
+            if lat < 1e-3:
+                continue
+            for phi in np.radians(AZIMUTHS_DEG):
+                out.append([lat * np.cos(phi), lat * np.sin(phi), h])
+    return np.asarray(out)
 
 
 def compute_reachability(
-    geometry: StructureGeometry,
-    camera: PlanningCamera,
-    cells: SurfaceCells,
-    limits: ViewLimits,
-    cell_element: np.ndarray | None = None,
+    geometry: StructureGeometry, camera: PlanningCamera, cells: SurfaceCells, limits: ViewLimits
 ) -> Reachability:
-    """`cell_element` (M,): the element each cell belongs to; viewpoints keep the minimum
-    clearance from it and the tracking margin on top from every other element."""
+    """Reachability of every cell (see the module docstring)."""
     m = len(cells)
-    local = candidate_directions(limits.max_incidence_rad, limits.standoff_m, limits.min_clearance_m)
-    cos_t = local[:, 2]
-    ranges = []
-    for c in cos_t:
-        r_max = limits.standoff_m * c
-        ranges.append([r_max, 0.5 * (r_max + limits.min_clearance_m)])
-    rows_dir, rows_r = [], []
-    for k, rs in enumerate(ranges):
-        for r in rs:
-            if r >= limits.min_clearance_m:
-                rows_dir.append(k)
-                rows_r.append(r)
-    rows_dir = np.asarray(rows_dir)
-    rows_r = np.asarray(rows_r)
-    n_c = len(rows_r)
+    offsets = candidate_offsets(limits)
+    n_c = len(offsets)
     cell_idx = np.repeat(np.arange(m), n_c)
-    dl = local[np.tile(rows_dir, m)]
-    r = np.tile(rows_r, m)
-    d_world = (
+    dl = np.tile(offsets, (m, 1))
+    off_world = (
         dl[:, 0:1] * cells.t1[cell_idx] + dl[:, 1:2] * cells.t2[cell_idx] + dl[:, 2:3] * cells.n[cell_idx]
     )
     P = cells.p[cell_idx]
-    V = P + r[:, None] * d_world
+    V = P + off_world
+    d_world = off_world / np.linalg.norm(off_world, axis=1, keepdims=True)
     stage = np.zeros(len(V), dtype=np.int64)  # how far each candidate got (1 = passed clearance, ...)
     alive = np.ones(len(V), dtype=bool)
     if len(V):
-        ok = np.zeros(len(V), dtype=bool)
-        owner = cell_element[cell_idx] if cell_element is not None else np.full(len(V), -1)
-        for e in np.unique(owner):
-            sel = owner == e
-            if e < 0:
-                ok[sel] = geometry.clearance(V[sel]) >= limits.min_clearance_m + limits.tracking_margin_m
-                continue
-            own = frozenset({int(e)})
-            ok[sel] = (geometry.clearance_among(V[sel], own) >= limits.min_clearance_m) & (
-                geometry.clearance_among(V[sel], geometry.others(own))
-                >= limits.min_clearance_m + limits.tracking_margin_m
-            )
+        ok = geometry.clearance(V) >= limits.min_clearance_m + limits.sample_step_m
         stage[ok] = 1
         alive &= ok
         h = geometry.height_above_floor(V)

@@ -64,8 +64,9 @@ class Sortie:
 def _orient(p: Pass, here: np.ndarray) -> Pass:
     """The pass flown from the end (or loop vertex) nearest to `here`."""
     if p.closed:
-        d = np.linalg.norm(p.points[:-1] - here, axis=1)
-        return p.rotated(int(np.argmin(d)))
+        starts = p.loop_starts()
+        d = np.linalg.norm(p.points[starts] - here, axis=1)
+        return p.rotated(int(starts[np.argmin(d)]))
     if np.linalg.norm(p.end - here) < np.linalg.norm(p.start - here):
         return p.reversed()
     return p
@@ -177,16 +178,17 @@ class SortieBuilder:
         cost = path_cost(p.points, p.speed_m_s, v) + hover_cost(v, pc.settle_s)
         return Leg("pass", p.points, p.speed_m_s, cost, pass_=p)
 
-    def _return_cost(self, p: np.ndarray, own: frozenset[int], exact: bool) -> Cost:
-        """The way home from p and the landing: the actual transit when `exact`, otherwise a rough
-        guess (RETURN_GUESS_FACTOR x the straight line), used only far from the battery limit."""
+    def _return_cost(self, p: np.ndarray, own: frozenset[int], exact: bool, leave: bool = False) -> Cost:
+        """The way home from p and the landing: the transit `_close` will fly when `exact`,
+        otherwise a rough guess (RETURN_GUESS_FACTOR x the straight line), used only far from the
+        battery limit."""
         pc = self.ctx.config.planner
         v = self.ctx.config.vehicle
+        landing = vertical_cost(pc.takeoff_altitude_m, v, up=False)
         if exact:
-            pts = self.transits.route(p, self.top, own)
-        else:
-            pts = np.array([p, p + RETURN_GUESS_FACTOR * (self.top - p)])
-        return path_cost(pts, pc.transit_speed_m_s, v) + vertical_cost(pc.takeoff_altitude_m, v, up=False)
+            return self._transit_leg(p, self.top, own, leave=leave).cost + landing
+        pts = np.array([p, p + RETURN_GUESS_FACTOR * (self.top - p)])
+        return path_cost(pts, pc.transit_speed_m_s, v) + landing
 
     def _open(self, index: int) -> Sortie:
         pc = self.ctx.config.planner
@@ -237,6 +239,7 @@ class SortieBuilder:
                 p.end,
                 p.own,
                 exact=used + t_in.cost.energy_wh + leg.cost.energy_wh > ROUTE_EXACT_FRACTION * usable,
+                leave=p.group.startswith("scan:"),
             )
             too_much = used + t_in.cost.energy_wh + leg.cost.energy_wh + back.energy_wh > usable
             if (too_much or n_items + add_items > limit) and len(cur.legs) > 1:

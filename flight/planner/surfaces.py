@@ -11,7 +11,8 @@ under it).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from fnmatch import fnmatchcase
 from typing import Literal
 
 import numpy as np
@@ -21,6 +22,17 @@ from flight.planner.geometry import StructureGeometry
 from flight.structure import Structure
 
 CONTACT_PROBE_M = 0.02  # how far outside a cell the contact test looks
+COMPASS = {  # wall normals (ENU) the face selectors name
+    "east": (1.0, 0.0),
+    "+x": (1.0, 0.0),
+    "west": (-1.0, 0.0),
+    "-x": (-1.0, 0.0),
+    "north": (0.0, 1.0),
+    "+y": (0.0, 1.0),
+    "south": (0.0, -1.0),
+    "-y": (0.0, -1.0),
+}
+COMPASS_COS = float(np.cos(np.radians(45.0)))  # a wall faces a direction within 45 degrees of it
 
 
 @dataclass
@@ -33,6 +45,7 @@ class Surface:
     element_kind: str
     kind: Literal["wall", "underside"]
     normal: np.ndarray  # (3,) outward unit normal
+    edge: int = -1  # walls: the footprint edge (p0 = footprint[edge])
     # walls: edge from p0 to p1 (counter-clockwise footprint order), z range
     p0: np.ndarray = field(default_factory=lambda: np.zeros(2))
     p1: np.ndarray = field(default_factory=lambda: np.zeros(2))
@@ -93,6 +106,7 @@ def target_surfaces(structure: Structure) -> list[Surface]:
                     element_kind=el.kind,
                     kind="wall",
                     normal=normal,
+                    edge=i,
                     p0=p0.copy(),
                     p1=p1.copy(),
                     z_lo=el.base_z_m,
@@ -113,6 +127,57 @@ def target_surfaces(structure: Structure) -> list[Surface]:
             )
         )
     return out
+
+
+class SelectionError(ValueError):
+    """An element or face selector matches nothing; the message lists what there is."""
+
+
+def _element_matches(el_name: str, el_kind: str, pattern: str) -> bool:
+    return fnmatchcase(el_name, pattern) or el_kind == pattern
+
+
+def _face_matches(s: Surface, pattern: str) -> bool:
+    p = pattern.lower()
+    if p in ("wall", "walls"):
+        return s.kind == "wall"
+    if p in ("underside", "undersides"):
+        return s.kind == "underside"
+    if p in COMPASS:
+        if s.kind != "wall":
+            return False
+        return float(np.dot(s.normal[:2], COMPASS[p])) >= COMPASS_COS - 1e-9
+    return fnmatchcase(s.name, pattern)
+
+
+def select_surfaces(
+    surfaces: list[Surface], elements: list[str] | None, faces: list[str] | None, structure_name: str
+) -> list[Surface]:
+    """The target surfaces of the selected elements (names, shell patterns like 'pier*', or kinds
+    like 'girder') and faces ('walls', 'underside', a compass direction of a wall's normal:
+    'north' .. 'west' or '+x' .. '-y', or surface name patterns like 'pier1.wall*'), renumbered.
+    None selects everything. A selector that matches nothing is an error."""
+    out = surfaces
+    if elements:
+        for pat in elements:
+            if not any(_element_matches(s.element, s.element_kind, pat) for s in surfaces):
+                names = sorted({s.element for s in surfaces})
+                kinds = sorted({s.element_kind for s in surfaces})
+                raise SelectionError(
+                    f"elements: '{pat}' matches no element of '{structure_name}' to inspect "
+                    f"(elements: {', '.join(names)}; kinds: {', '.join(kinds)})"
+                )
+        out = [s for s in out if any(_element_matches(s.element, s.element_kind, p) for p in elements)]
+    if faces:
+        for pat in faces:
+            if not any(_face_matches(s, pat) for s in out):
+                raise SelectionError(
+                    f"faces: '{pat}' matches no face of the selected elements of '{structure_name}' "
+                    "(use walls, underside, north/south/east/west, or names like "
+                    f"{', '.join(s.name for s in out[:3])})"
+                )
+        out = [s for s in out if any(_face_matches(s, p) for p in faces)]
+    return [replace(s, index=k) for k, s in enumerate(out)]
 
 
 def _wall_cells(s: Surface, cell: float) -> tuple[np.ndarray, ...]:

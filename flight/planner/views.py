@@ -4,7 +4,8 @@ A view counts for a cell when the cell centre projects inside the image, faces t
 is seen at an incidence angle within the limit, is not hidden by the structure (ray cast),
 and its ground sample distance is at or below the target. The GSD of a view is the worst
 (largest) metric size of one pixel on the surface: 1 / smallest singular value of the
-Jacobian from surface coordinates (m) to pixels, which accounts for both range and incidence.
+Jacobian from surface coordinates (m) to pixels, through the lens distortion, which accounts
+for range, incidence and where in the image the cell lies.
 """
 
 from __future__ import annotations
@@ -57,13 +58,7 @@ class ViewCriteria:
 def worst_gsd(camera: PlanningCamera, p_cam: np.ndarray, T_cam: np.ndarray) -> np.ndarray:
     """(K,) worst pixel footprint (m) of points p_cam (K, 3) in the camera frame on surfaces with
     tangents T_cam (K, 3, 2) in the camera frame."""
-    x, y, z = p_cam[:, 0], p_cam[:, 1], p_cam[:, 2]
-    A = np.zeros((len(z), 2, 3))
-    A[:, 0, 0] = camera.fx_px / z
-    A[:, 0, 2] = -camera.fx_px * x / z**2
-    A[:, 1, 1] = camera.fy_px / z
-    A[:, 1, 2] = -camera.fy_px * y / z**2
-    J = A @ T_cam  # (K, 2, 2) pixels per metre along the tangents
+    J = camera.project(p_cam)[2] @ T_cam  # (K, 2, 2) pixels per metre along the tangents
     fro2 = np.einsum("kij,kij->k", J, J)
     det = J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0]
     disc = np.sqrt(np.maximum(fro2**2 - 4.0 * det**2, 0.0))
@@ -73,12 +68,10 @@ def worst_gsd(camera: PlanningCamera, p_cam: np.ndarray, T_cam: np.ndarray) -> n
 
 
 def max_useful_range_m(camera: PlanningCamera, gsd_max_m: float) -> float:
-    """No point further than this can be seen at `gsd_max_m` (depth <= gsd * f, and the ray
-    to the image corner is longer than the depth by 1 / cos of the half-diagonal angle)."""
-    cx, cy = camera.principal_point
-    dx = max(cx, camera.width_px - cx) / camera.fx_px
-    dy = max(cy, camera.height_px - cy) / camera.fy_px
-    return gsd_max_m * max(camera.fx_px, camera.fy_px) * float(np.sqrt(1.0 + dx * dx + dy * dy))
+    """No point further than this can be seen at `gsd_max_m`: a pixel at the off-axis angle a
+    subtends at least cos(a) / f (times the lens' local scale), so the range is at most
+    gsd * f / cos(a) at the widest ray of the (undistorted) image."""
+    return gsd_max_m * max(camera.fx_px, camera.fy_px) * camera.max_ray_factor()
 
 
 def view_pairs(
@@ -120,9 +113,7 @@ def view_pairs(
         idx_ok = np.flatnonzero(ok)[front]
         p_cam = p_cam[front]
         R = R[front]
-        u = camera.fx_px * p_cam[:, 0] / p_cam[:, 2] + camera.principal_point[0]
-        v = camera.fy_px * p_cam[:, 1] / p_cam[:, 2] + camera.principal_point[1]
-        inimg = (u >= 0) & (u < camera.width_px) & (v >= 0) & (v < camera.height_px)
+        _, _, _, inimg = camera.project(p_cam)
         idx_ok, p_cam, R = idx_ok[inimg], p_cam[inimg], R[inimg]
         if len(idx_ok) == 0:
             continue

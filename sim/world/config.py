@@ -27,26 +27,35 @@ class Anchor(_Model):
 
 
 class BridgeGeometry(_Model):
-    """A girder bridge along world x: deck slab on girders, piers with caps, two abutments."""
+    """A girder bridge along world x: deck slab on girders, piers with caps, two abutments.
+
+    The default is a short three-span twin-girder bridge that a drone with the simulator's
+    camera can inspect: two deep edge girders (no deck overhang) leave a 5.3 m wide bay under
+    the deck to fly in, wall piers with hammerhead caps flush with them along the bridge, and
+    a diaphragm between the girders over every cap (as precast girder bridges have at their
+    supports), so no narrow slot or shallow overhang hides concrete from the camera. What is
+    left unreachable at 3 mm/px with 1 m clearance is the strip of about 0.5 m along every
+    re-entrant corner (web and deck, diaphragm and deck, abutment and deck)."""
 
     center_x_m: float = 8.0  # the take-off point (origin) lies south-west of the bridge, on dry ground
     south_edge_y_m: float = 6.0  # deck edge nearest the origin
     length_m: float = Field(22.0, gt=4.0)  # deck length between the abutment faces
-    width_m: float = Field(6.0, gt=2.0)
+    width_m: float = Field(6.5, gt=2.0)
     deck_thickness_m: float = Field(0.25, gt=0.05)
-    deck_underside_z_m: float = Field(6.5, gt=1.0)
+    deck_underside_z_m: float = Field(7.0, gt=1.0)
     n_piers: int = Field(2, ge=1, le=6)  # spans = n_piers + 1, equal lengths
-    n_girders: int = Field(4, ge=2, le=8)
-    girder_width_m: float = Field(0.4, gt=0.05)
-    girder_depth_m: float = Field(0.7, gt=0.05)
-    deck_overhang_m: float = Field(0.6, ge=0.0)  # deck edge beyond the outer girder faces
+    n_girders: int = Field(2, ge=2, le=8)
+    girder_width_m: float = Field(0.6, gt=0.05)
+    girder_depth_m: float = Field(1.2, gt=0.05)
+    deck_overhang_m: float = Field(0.0, ge=0.0)  # deck edge beyond the outer girder faces
+    diaphragms: bool = True  # cross beams between the girders over every pier cap (cap length, girder depth)
     pier_length_x_m: float = Field(0.9, gt=0.1)  # along the bridge
-    pier_width_y_m: float = Field(3.6, gt=0.1)  # across the bridge
-    cap_length_x_m: float = Field(1.2, gt=0.1)
-    cap_width_y_m: float = Field(5.6, gt=0.1)
+    pier_width_y_m: float = Field(4.0, gt=0.1)  # across the bridge
+    cap_length_x_m: float = Field(0.9, gt=0.1)  # the cap is flush with the pier along the bridge
+    cap_width_y_m: float = Field(6.5, gt=0.1)  # and carries both girders (flush with their outer faces)
     cap_depth_m: float = Field(0.8, gt=0.05)
     abutment_length_x_m: float = Field(1.5, gt=0.1)
-    abutment_extra_width_m: float = Field(1.0, ge=0.0)  # abutment wider than the deck by this much
+    abutment_extra_width_m: float = Field(0.0, ge=0.0)  # abutment wider than the deck by this much
     ground_half_size_m: float = Field(45.0, gt=5.0)
     channel_width_m: float = Field(4.4, ge=0.0)  # stream across under the middle span (0: none)
     channel_depth_m: float = Field(0.8, gt=0.0)
@@ -112,10 +121,19 @@ class DefectConfig(_Model):
     rebar_cover_m: tuple[float, float] = (0.03, 0.045)
     rebar_diameter_m: tuple[float, float] = (0.012, 0.02)
     rebar_spacing_m: tuple[float, float] = (0.15, 0.25)
+    min_rebar_spalls: int = Field(1, ge=0)  # the largest spalls are made deep enough to bare this many
     n_stains: int = Field(14, ge=0)
     n_markings: int = Field(4, ge=0)
     edge_margin_m: float = Field(0.12, ge=0.0)  # keep defects this far from face edges
     on_elements: tuple[str, ...] = ("pier", "pier_cap", "girder", "deck", "abutment")
+    # Defects go where a drone can image them (the planner's rules, flight/config.py): from a
+    # viewpoint this high above the surface, straight out or this far to a side (an oblique view
+    # that still holds 3 mm/px with the sim camera), keeping this clearance from every element
+    # and the minimum altitude above the ground and water. Re-entrant corners' strips are left out.
+    inspection_height_m: float = Field(1.1, gt=0.0)
+    inspection_offset_m: float = Field(0.5, ge=0.0)
+    inspection_clearance_m: float = Field(1.05, gt=0.0)
+    inspection_min_altitude_m: float = Field(0.5, ge=0.0)
 
 
 class WorldConfig(_Model):
@@ -129,27 +147,29 @@ class WorldConfig(_Model):
 
     @classmethod
     def for_seed(cls, seed: int, **overrides) -> WorldConfig:
-        """The default world for seed 0; other seeds vary dimensions and lighting as well."""
+        """The default world for seed 0; other seeds vary dimensions and lighting as well, within
+        what keeps the bridge inspectable (two girders with a bay wide enough to fly in, caps
+        flush with the piers along the bridge and with the girders across it, no overhang)."""
         cfg = cls(seed=int(seed), **overrides)
         if seed == 0:
             return cfg
         rng = np.random.default_rng([int(seed), 0x9E3779B9])
         b = cfg.bridge
         length = float(rng.uniform(20.0, 24.0))
-        width = float(rng.uniform(5.5, 6.8))
+        width = float(rng.uniform(6.0, 7.5))
+        pier_length = float(rng.uniform(0.8, 1.2))
         cfg.bridge = b.model_copy(
             update={
                 "length_m": length,
                 "width_m": width,
-                "deck_underside_z_m": float(rng.uniform(6.0, 7.0)),
+                "deck_underside_z_m": float(rng.uniform(6.6, 7.6)),
                 "deck_thickness_m": float(rng.uniform(0.2, 0.3)),
-                "n_girders": int(rng.integers(3, 6)),
-                "girder_depth_m": float(rng.uniform(0.55, 0.85)),
-                "girder_width_m": float(rng.uniform(0.35, 0.5)),
-                "pier_length_x_m": float(rng.uniform(0.8, 1.2)),
-                "pier_width_y_m": float(rng.uniform(0.5, 0.7) * width),
-                "cap_length_x_m": float(rng.uniform(1.1, 1.5)),
-                "cap_width_y_m": float(width - rng.uniform(0.2, 0.8)),
+                "girder_depth_m": float(rng.uniform(1.0, 1.4)),
+                "girder_width_m": float(rng.uniform(0.5, 0.7)),
+                "pier_length_x_m": pier_length,
+                "pier_width_y_m": float(rng.uniform(0.55, 0.7) * width),
+                "cap_length_x_m": pier_length,
+                "cap_width_y_m": width,
                 "cap_depth_m": float(rng.uniform(0.6, 1.0)),
                 "channel_width_m": float(rng.uniform(2.5, 0.9 * length / 3 - 1.5)),
             }

@@ -190,7 +190,7 @@ def make_spall(
     radius = extent_m / 2 / (1 + harm[:, 0].sum() * 0.6)
     lo, hi = mesh_step_range_m
     step = float(np.clip(extent_m / 60.0, lo, hi))
-    return Spall(
+    spall = Spall(
         spall_id,
         face,
         (float(center_uv[0]), float(center_uv[1])),
@@ -203,6 +203,8 @@ def make_spall(
         int(rng.integers(1, 2**31 - 1)),
         step,
     )
+    spall.radius_m *= extent_m / max_extent(spall.outline_uv(256))  # exactly `extent_m` across
+    return spall
 
 
 def spall_rebar(

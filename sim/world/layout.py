@@ -9,6 +9,7 @@ these coordinates, which makes them identical between frames and cameras.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from itertools import pairwise
 
 import numpy as np
 
@@ -81,7 +82,7 @@ class Face:
 
 
 def bridge_elements(b: BridgeGeometry) -> list[Element]:
-    """Deck, girders, pier caps, piers and abutments of a girder bridge along world x."""
+    """Deck, girders, pier caps, piers, diaphragms and abutments of a girder bridge along world x."""
     x_a, x_b = b.center_x_m - b.length_m / 2, b.center_x_m + b.length_m / 2
     y_a, y_b = b.south_edge_y_m, b.south_edge_y_m + b.width_m
     y_mid = (y_a + y_b) / 2
@@ -91,6 +92,10 @@ def bridge_elements(b: BridgeGeometry) -> list[Element]:
     z_cap0 = z_gird0 - b.cap_depth_m
     if z_cap0 <= GROUND_Z_M + 0.5:
         raise ValueError("bridge geometry: girders and pier caps leave no room for the piers")
+    if b.cap_width_y_m > b.width_m + 1e-9:
+        raise ValueError(
+            f"bridge geometry: cap_width_y_m ({b.cap_width_y_m}) is wider than the deck ({b.width_m})"
+        )
     els = [Element("deck", "deck", x_a, x_b, y_a, y_b, z_deck0, z_deck1)]
     span = b.length_m / (b.n_piers + 1)
     for i in range(b.n_piers):
@@ -120,11 +125,12 @@ def bridge_elements(b: BridgeGeometry) -> list[Element]:
             )
         )
     inner = b.width_m - 2 * b.deck_overhang_m - b.girder_width_m
-    if inner <= 0:
+    if inner <= (b.n_girders - 1) * b.girder_width_m:
         raise ValueError("bridge geometry: deck too narrow for its girders and overhang")
+    girders = []
     for i in range(b.n_girders):
         yc = y_a + b.deck_overhang_m + b.girder_width_m / 2 + inner * i / (b.n_girders - 1)
-        els.append(
+        girders.append(
             Element(
                 f"girder{i + 1}",
                 "girder",
@@ -136,6 +142,24 @@ def bridge_elements(b: BridgeGeometry) -> list[Element]:
                 z_deck0,
             )
         )
+    els.extend(girders)
+    if b.diaphragms:
+        caps = [e for e in els if e.kind == "pier_cap"]
+        for k, cap in enumerate(caps):
+            for j, (left, right) in enumerate(pairwise(girders)):
+                suffix = "" if len(girders) == 2 else str(j + 1)
+                els.append(
+                    Element(
+                        f"pier{k + 1}_diaphragm{suffix}",
+                        "girder",
+                        cap.x0,
+                        cap.x1,
+                        left.y1,
+                        right.y0,
+                        z_gird0,
+                        z_deck0,
+                    )
+                )
     half_w = b.width_m / 2 + b.abutment_extra_width_m / 2
     els.append(
         Element(

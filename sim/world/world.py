@@ -47,7 +47,6 @@ log = logging.getLogger(__name__)
 _SKY_MASK_ELEVATION_RAD = np.deg2rad(10.0)  # GNSS elevation mask for sky visibility
 _ANTENNA_HEIGHT_M = 0.05
 MISS = np.uint32(0xFFFFFFFF)  # open3d's RaycastingScene.INVALID_ID: the ray hit nothing
-_INSPECTION_STANDOFFS_M = (0.01, 0.4, 0.8, 1.2, 1.6)  # free space in front of a defect
 # Relative chance per m^2 that a defect lies on an element of this kind (piers, caps and girders
 # take the most water and load; the abutments' large faces would otherwise get most defects).
 _DEFECT_WEIGHT = {"pier": 2.0, "pier_cap": 2.5, "girder": 1.5, "deck": 1.0, "abutment": 0.4}
@@ -178,9 +177,35 @@ class BridgeWorld:
         return ok
 
     def _inspectable(self, face: Face, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """Exposed and seen square-on from an inspection standoff (the space in front of it is free):
-        defects go where a drone can look at them."""
-        return self._exposed(face, u, v, standoffs_m=_INSPECTION_STANDOFFS_M)
+        """Exposed, and seen from a viewpoint a drone may fly at (DefectConfig.inspection_*):
+        straight out from the surface or offset to a side, clear of every element and above the
+        ground and water. Defects go where a drone can look at them."""
+        d = self.config.defects
+        u, v = np.asarray(u, float).ravel(), np.asarray(v, float).ravel()
+        ok_exposed = self._exposed(face, u, v)
+        base = face.to_world(u, v).reshape(-1, 3) + d.inspection_height_m * face.normal
+        ang = np.radians(np.arange(0.0, 360.0, 45.0))
+        offsets = [np.zeros(3)] + [
+            d.inspection_offset_m * (np.cos(a) * face.e_u + np.sin(a) * face.e_v) for a in ang
+        ]
+        floor = self._floor_z()
+        seen = np.zeros(len(base), dtype=bool)
+        for off in offsets:
+            p = base + off
+            clear = self._element_distance(p) >= d.inspection_clearance_m
+            seen |= clear & (p[:, 2] >= floor + d.inspection_min_altitude_m)
+        return ok_exposed & seen
+
+    def _element_distance(self, p: np.ndarray) -> np.ndarray:
+        """(N,) distance from points to the nearest element box (0 inside one)."""
+        lo = np.array([[e.x0, e.y0, e.z0] for e in self.elements])
+        hi = np.array([[e.x1, e.y1, e.z1] for e in self.elements])
+        gap = np.maximum(np.maximum(lo[None] - p[:, None], p[:, None] - hi[None]), 0.0)
+        return np.sqrt((gap**2).sum(-1)).min(axis=1)
+
+    def _floor_z(self) -> float:
+        """The highest of the ground and the water level (what a viewpoint keeps its altitude over)."""
+        return max(GROUND_Z_M, self.config.bridge.water_level_z_m)
 
     def _host_faces(self) -> list[Face]:
         allowed = set(self.config.defects.on_elements)
@@ -293,6 +318,20 @@ class BridgeWorld:
                 break
             else:
                 log.warning("could not place a %s defect (no room left)", kind)
+        self._bare_rebar(d.min_rebar_spalls)
+
+    def _bare_rebar(self, wanted: int) -> None:
+        """Deepen the largest spalls (as far as DefectConfig.spall_depth_m allows) until `wanted`
+        of them lay reinforcement bare (a world without exposed rebar would not test it)."""
+        d = self.config.defects
+        for s in sorted(self.spalls, key=lambda s: -s.radius_m):
+            if sum(bool(x.rebar) for x in self.spalls) >= wanted:
+                return
+            if s.rebar:
+                continue
+            g = self._rebar_grid[s.face]
+            s.depth_m = max(s.depth_m, min(d.spall_depth_m[1], g["cover_m"] + 2 * g["diameter_m"] + 0.005))
+            self._attach_rebar(s)
 
     def _attach_rebar(self, spall: Spall) -> None:
         g = self._rebar_grid[spall.face]

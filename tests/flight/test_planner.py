@@ -56,19 +56,64 @@ def default_plan(default_bridge):
     return plan_inspection(default_bridge, sim_stereo_camera(), FlightConfig())
 
 
-def test_default_bridge_plan_covers_the_reachable_surface(default_plan):
+def test_default_bridge_plan_covers_the_target_surface(default_plan):
     cov = default_plan.coverage
     assert cov.gsd_m == pytest.approx(0.003)
     assert cov.min_views == 2
     assert cov.coverage_of_reachable >= 0.95
-    # what cannot be reached is said, with the surfaces (girder bays: 1.07 m between girders)
-    assert default_plan.warnings and "girder2 walls" in default_plan.warnings[0]
+    # Of the whole target surface: all that 3 mm/px with the sim camera and 1 m clearance allow,
+    # less the planner's misses. The rest lies in the ~0.5 m strips along the re-entrant corners
+    # (girder webs and the deck, diaphragms, abutments), which no camera pose reaches at that GSD
+    # (test_corner_strips_are_out_of_reach), and the planner says so per surface.
+    assert cov.coverage_of_total >= 0.77
+    assert default_plan.warnings and "deck underside" in default_plan.warnings[0]
     rows = {r.name: r for r in cov.per_surface()}
-    for pier in ("pier1 walls", "pier2 walls"):
-        # all but the top of the long faces, under the cap overhang (1 m + the tracking margin from it)
-        assert rows[pier].coverage_of_total >= 0.85
-        assert rows[pier].coverage_of_reachable >= 0.98
-    assert rows["deck walls"].coverage_of_reachable >= 0.95
+    for name in ("pier1 walls", "pier2 walls", "deck walls"):
+        assert rows[name].coverage_of_total >= 0.95, name
+    for name in ("abutment_west walls", "abutment_east walls"):
+        assert rows[name].coverage_of_total >= 0.9, name
+    for name in ("girder1 walls", "girder2 walls", "girder1 underside", "girder2 underside"):
+        assert rows[name].coverage_of_total >= 0.65, name
+    assert rows["deck underside"].coverage_of_total >= 0.5
+    assert rows["deck underside"].coverage_of_reachable >= 0.85
+
+
+def _best_corner_gsd_m(s_m: float, clearance_m: float, f_px: float) -> float:
+    """Brute force, independent of flight/: the finest worst-axis GSD at which a cell s_m from a
+    90-degree re-entrant corner (on face B, y = 0) is seen from any point keeping clearance_m
+    from both faces, the camera pointing at it (its sharpest pixels)."""
+    x, y = np.meshgrid(
+        np.linspace(clearance_m, clearance_m + 2.0, 401), np.linspace(clearance_m, clearance_m + 2.0, 401)
+    )
+    r2 = (x - s_m) ** 2 + y**2
+    return float((r2 / (f_px * y)).min())  # range / (f cos(incidence)), cos = y / range
+
+
+def test_corner_strips_are_out_of_reach(default_plan):
+    f = sim_stereo_camera().f_px
+    assert _best_corner_gsd_m(0.375, 1.0, f) > 0.003  # the second 0.25 m cell from a corner: never
+    assert _best_corner_gsd_m(0.625, 1.0, f) < 0.003
+    assert _best_corner_gsd_m(0.125, 1.0, f) > 0.0035  # the first: not even at 3.5 mm/px
+    # the planner agrees: the deck underside cells within 0.4 m of a girder web are unreachable,
+    # those 0.6 m and more from it (and from diaphragms and abutments) are reachable
+    cov = default_plan.coverage
+    structure = default_plan.structure
+    under = np.array([cov.surfaces[i].name == "deck.underside" for i in cov.cells.surface])
+    webs = [structure.element(n).footprint_xy[:, 1] for n in ("girder1", "girder2")]
+    y = cov.cells.p[:, 1]
+    from_web = np.minimum(np.abs(y - webs[0].max()), np.abs(y - webs[1].min()))
+    assert not np.any(cov.reachable[under & (from_web < 0.4)])
+    x = cov.cells.p[:, 0]
+    stops = [structure.element(n).footprint_xy[:, 0] for n in ("pier1_diaphragm", "pier2_diaphragm")]
+    lo, hi = (
+        structure.element("deck").footprint_xy[:, 0].min(),
+        structure.element("deck").footprint_xy[:, 0].max(),
+    )
+    from_end = np.minimum.reduce(
+        [x - lo, hi - x] + [np.abs(x - v) for st in stops for v in (st.min(), st.max())]
+    )
+    open_part = under & (from_web > 0.6) & (from_end > 0.6)
+    assert cov.reachable[open_part].mean() >= 0.99
 
 
 def test_every_waypoint_and_segment_keeps_the_clearance(default_plan, default_bridge):
@@ -127,7 +172,7 @@ def test_unreachable_gsd_is_refused_clearly(one_pier):
     cfg = FlightConfig()
     cfg.planner.gsd_mm = 1.0
     with pytest.raises(
-        PlanningError, match=r"unreachable GSD: 1.00 mm/px .* 0.43 m .* minimum clearance 1.00 m"
+        PlanningError, match=r"unreachable GSD: 1.00 mm/px .* 0.39 m .* minimum clearance 1.00 m"
     ):
         plan_inspection(one_pier, sim_stereo_camera(), cfg)
 
@@ -158,3 +203,78 @@ def test_checks_catch_a_waypoint_inside_the_structure_and_outside_the_fence(
     outside.items[k] = replace(b.items[k], x=lat, y=lon)
     probs = fence_problems(flight_path(outside, one_pier), outside, one_pier)
     assert any(f"item {k} NAV_WAYPOINT" in p and "outside inclusion fence" in p for p in probs)
+
+
+def test_part_of_a_structure_is_planned_with_the_whole_avoided(default_bridge, default_plan):
+    cfg = FlightConfig()
+    cfg.planner.elements = ["pier2"]
+    cfg.planner.faces = ["east", "west"]
+    cfg.planner.gap_fill = False
+    plan = plan_inspection(default_bridge, sim_stereo_camera(), cfg)
+    cov = plan.coverage
+    assert {s.name for s in cov.surfaces} == {"pier2.wall1", "pier2.wall3"}  # its +x and -x faces
+    assert all(abs(s.normal[0]) > 0.99 for s in cov.surfaces)
+    assert cov.coverage_of_total >= 0.95
+    assert all(p.group == "scan:pier2" and not p.closed for p in plan.passes)  # stretches, not loops
+    for s in plan.sorties:  # the rest of the bridge is still kept clear of
+        path = s.path()
+        assert exact_clearance(default_bridge, path).min() >= cfg.planner.min_clearance_m
+    assert plan.time_s < 0.1 * default_plan.time_s
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "message"),
+    [
+        ("elements", ["pier9"], r"elements: 'pier9' matches no element of 'default-bridge'.*kinds: "),
+        ("faces", ["up"], r"faces: 'up' matches no face"),
+    ],
+)
+def test_a_selection_that_matches_nothing_is_refused(default_bridge, field, value, message):
+    cfg = FlightConfig()
+    setattr(cfg.planner, field, value)
+    with pytest.raises(PlanningError, match=message):
+        plan_inspection(default_bridge, sim_stereo_camera(), cfg)
+
+
+def test_selection_by_kind_height_and_name_pattern(default_bridge):
+    from flight.planner.context import make_context
+
+    cfg = FlightConfig()
+    cfg.planner.elements = ["girder"]
+    cfg.planner.faces = ["underside"]
+    ctx = make_context(default_bridge, sim_stereo_camera(), cfg)
+    assert {s.name for s in ctx.surfaces} == {
+        "girder1.underside",
+        "girder2.underside",
+        "pier1_diaphragm.underside",
+        "pier2_diaphragm.underside",
+    }
+    assert len(ctx.cells) > 0 and {ctx.surfaces[i].element for i in ctx.cells.surface} == {
+        "girder1",
+        "girder2",
+    }  # the diaphragms sit on the caps
+    cfg = FlightConfig()
+    cfg.planner.faces = ["pier*.wall*"]
+    cfg.planner.heights_m = (1.0, 2.0)
+    ctx = make_context(default_bridge, sim_stereo_camera(), cfg)
+    assert {ctx.surfaces[i].element for i in ctx.cells.surface} == {"pier1", "pier2"}
+    assert ctx.cells.p[:, 2].min() >= 1.0 and ctx.cells.p[:, 2].max() <= 2.0
+
+
+def test_demo_preset_is_a_short_flight_that_revisits(default_bridge, tmp_path):
+    from flight.config import PlannerConfig
+
+    cfg = FlightConfig(planner=PlannerConfig.from_preset("demo"))
+    plan = plan_inspection(default_bridge, sim_stereo_camera(), cfg)
+    assert len(plan.sorties) == 1 and 60.0 <= plan.time_s <= 180.0
+    assert plan.coverage.coverage_of_total >= 0.95
+    assert {plan.coverage.surfaces[i].element for i in plan.coverage.cells.surface} == {"pier1"}
+    scans = [p for p in plan.passes if p.group == "scan:pier1"]
+    assert len(scans) >= 4 and all(p.closed for p in scans)  # loops round the pier
+    first, last = scans[0], scans[-1]
+    assert "revisit" in last.name and last.points[0, 2] == pytest.approx(first.points[0, 2])
+    assert np.ptp([p.points[0, 2] for p in scans]) >= 0.9  # layers at different heights
+    # a .plan round trip keeps the preset
+    path = plan.save(tmp_path / "mission.plan")[0]
+    again = FlightConfig.model_validate(read_plan(path).extra["config"])
+    assert again.planner.preset == "demo" and again.planner.elements == ["pier1"]

@@ -24,9 +24,30 @@ def test_default_bridge_has_every_element_kind(world):
     assert kinds.count("pier") >= 2 and kinds.count("pier_cap") == kinds.count("pier")
     assert kinds.count("abutment") == 2 and kinds.count("deck") == 1 and kinds.count("girder") >= 2
     deck = world.element("deck")
-    assert 20.0 <= deck.x1 - deck.x0 <= 24.0 and 6.0 <= deck.z0 <= 7.0
+    assert 20.0 <= deck.x1 - deck.x0 <= 24.0 and 6.5 <= deck.z0 <= 7.5
     assert world.channel_x_m is not None  # water under the middle span
     assert any(f.material == "water" for f in world.faces)
+
+
+def test_default_bridge_is_open_to_a_drone(world):
+    """Two deep edge girders with a bay a drone flies in (>= 2 x 1 m clearance + room), caps flush
+    with the piers along the bridge and with the girders across it, a diaphragm over each cap."""
+    g1, g2 = world.element("girder1"), world.element("girder2")
+    deck = world.element("deck")
+    assert g2.y0 - g1.y1 >= 4.5  # the bay under the deck
+    assert g1.y0 == pytest.approx(deck.y0) and g2.y1 == pytest.approx(deck.y1)  # no deck overhang
+    assert g1.z1 - g1.z0 >= 1.0  # deep girders
+    for k in (1, 2):
+        pier, cap, dia = (
+            world.element(f"pier{k}"),
+            world.element(f"pier{k}_cap"),
+            world.element(f"pier{k}_diaphragm"),
+        )
+        assert (cap.x0, cap.x1) == pytest.approx((pier.x0, pier.x1))
+        assert (dia.x0, dia.x1) == pytest.approx((pier.x0, pier.x1))
+        assert (cap.y0, cap.y1) == pytest.approx((deck.y0, deck.y1))
+        assert (dia.y0, dia.y1, dia.z0, dia.z1) == pytest.approx((g1.y1, g2.y0, cap.z1, deck.z0))
+        assert dia.kind == "girder"
 
 
 def test_structure_export_matches_the_planner_format(world, tmp_path):
@@ -75,7 +96,12 @@ def test_bad_world_yaml_names_the_file(tmp_path):
 def test_seeds_vary_the_world_and_repeat_exactly():
     c1, c2 = WorldConfig.for_seed(1), WorldConfig.for_seed(2)
     assert c1.bridge.length_m != c2.bridge.length_m
-    assert 20.0 <= c1.bridge.length_m <= 24.0 and 6.0 <= c1.bridge.deck_underside_z_m <= 7.0
+    assert 20.0 <= c1.bridge.length_m <= 24.0 and 6.6 <= c1.bridge.deck_underside_z_m <= 7.6
+    for seed in range(1, 20):  # every variant keeps the inspectable layout
+        b = WorldConfig.for_seed(seed).bridge
+        assert b.n_girders == 2 and b.deck_overhang_m == 0.0 and b.diaphragms
+        assert b.cap_length_x_m == b.pier_length_x_m and b.cap_width_y_m == b.width_m
+        assert b.width_m - 2 * b.girder_width_m >= 4.5
     w1, w1b = BridgeWorld(c1), BridgeWorld(WorldConfig.for_seed(1))
     t1, t1b = w1.defects_truth(), w1b.defects_truth()
     assert [d.centroid_world for d in t1.defects] == [d.centroid_world for d in t1b.defects]
@@ -108,8 +134,36 @@ def test_defect_ground_truth_is_complete_and_in_range(world):
     assert sum(s.extent_m >= 0.05 for s in spalls) >= 8 and sum(s.extent_m < 0.05 for s in spalls) >= 2
     assert any(s.rebar_exposed for s in spalls)
     assert len({d.element for d in truth.defects}) >= 5
+    on = {d.element for d in truth.defects}
+    assert {"pier1", "pier2"} & on and {"girder1", "girder2"} & on
+    assert sum(d.element == "deck" and d.normal_world[2] < -0.5 for d in truth.defects) >= 3  # underside
     kinds = {d.kind for d in truth.distractors}
     assert {"formwork_joint", "tie_hole", "stain", "efflorescence", "marking"} <= kinds
+
+
+def test_defects_lie_where_a_drone_can_image_them(world):
+    """Every defect's centroid has a viewpoint 1.1 m out (straight or 0.5 m to a side) with 1.05 m
+    clearance from every element: none in the strips along re-entrant corners."""
+    d = world.config.defects
+    for t in world.defects_truth().defects:
+        c, n = np.asarray(t.centroid_world), np.asarray(t.normal_world)
+        face = next(f for f in world.faces if f.element == t.element and np.allclose(f.normal, n))
+        ok = False
+        for off in [np.zeros(3)] + [
+            d.inspection_offset_m * (np.cos(a) * face.e_u + np.sin(a) * face.e_v)
+            for a in np.radians(np.arange(0, 360, 45))
+        ]:
+            p = c + d.inspection_height_m * n + off
+            dist = min(
+                float(
+                    np.linalg.norm(
+                        np.maximum.reduce([[e.x0, e.y0, e.z0] - p, p - [e.x1, e.y1, e.z1], np.zeros(3)])
+                    )
+                )
+                for e in world.elements
+            )
+            ok |= dist >= d.inspection_clearance_m - 1e-6 and p[2] >= 0.5
+        assert ok, t.id
 
 
 def test_spalls_are_real_depressions_in_the_mesh(world):
