@@ -47,8 +47,17 @@ from registration.depth_error.report import (  # noqa: E402
 )
 from registration.depth_error.study import fit_model, holdout_split  # noqa: E402
 
-PAPER_FEATURES = ("depth_m", "disparity_px", "incidence_rad", "u_norm", "v_norm", "radius_norm", "texture",
-                  "intensity", "confidence")
+PAPER_FEATURES = (
+    "depth_m",
+    "disparity_px",
+    "incidence_rad",
+    "u_norm",
+    "v_norm",
+    "radius_norm",
+    "texture",
+    "intensity",
+    "confidence",
+)
 
 
 def _full_image_gain(frames, ds, cfg, model_name, features, console) -> tuple[float, float, float, float]:
@@ -67,6 +76,7 @@ def _full_image_gain(frames, ds, cfg, model_name, features, console) -> tuple[fl
         gt = f.depth_true_m
         ok = (gt > 0) & raw.valid & cor.valid
         ok &= np.abs(raw.depth_m - gt) < 0.1 * np.where(gt > 0, gt, 1)  # gross mismatches out of both
+        ok &= gt <= cfg.sampling.max_depth_m
         raw_e.append(np.abs(raw.depth_m[ok] - gt[ok]))
         cor_e.append(np.abs(cor.depth_m[ok] - gt[ok]))
         h, w = gt.shape
@@ -77,8 +87,12 @@ def _full_image_gain(frames, ds, cfg, model_name, features, console) -> tuple[fl
                     g = gt[y : y + 15, x : x + 15][sel]
                     raw_b.append(abs(np.mean(raw.depth_m[y : y + 15, x : x + 15][sel] - g)))
                     cor_b.append(abs(np.mean(cor.depth_m[y : y + 15, x : x + 15][sel] - g)))
-    return (float(np.mean(np.concatenate(raw_e))), float(np.mean(np.concatenate(cor_e))),
-            float(np.mean(raw_b)), float(np.mean(cor_b)))
+    return (
+        float(np.mean(np.concatenate(raw_e))),
+        float(np.mean(np.concatenate(cor_e))),
+        float(np.mean(raw_b)),
+        float(np.mean(cor_b)),
+    )
 
 
 def main() -> int:
@@ -93,14 +107,20 @@ def main() -> int:
     n_frames, scale = (20, 0.5) if args.quick else (args.frames, args.scale)
     cfg = DepthErrorConfig()
     if args.quick:
-        cfg = cfg.model_copy(update={
-            "min_depth_m": 0.8,
-            "model": ModelConfig(gpr_hyper_points=300, gpr_train_points=1200),
-            "study": StudyConfig(refit_gpr_hyperparameters_in_cv=False),
-        })
-    sweep = FlatTargetSweep(n_frames=n_frames, seed=args.seed, rig=RigConfig(scale=scale),
-                            supersample=1 if args.quick else 2,
-                            distance_m=(1.2, 4.0) if args.quick else (1.5, 6.0))
+        cfg = cfg.model_copy(
+            update={
+                "min_depth_m": 0.8,
+                "model": ModelConfig(gpr_hyper_points=300, gpr_train_points=1200),
+                "study": StudyConfig(refit_gpr_hyperparameters_in_cv=False),
+            }
+        )
+    sweep = FlatTargetSweep(
+        n_frames=n_frames,
+        seed=args.seed,
+        rig=RigConfig(scale=scale),
+        supersample=1 if args.quick else 2,
+        distance_m=(1.2, 4.0) if args.quick else (1.5, 6.0),
+    )
 
     t0 = time.perf_counter()
     frames = flat_target_frames(sweep)
@@ -108,11 +128,17 @@ def main() -> int:
     t0 = time.perf_counter()
     ds = build_dataset(frames, cfg)
     t_data = time.perf_counter() - t0
-    console.print(f"{len(frames)} frames {frames[0].left.shape[1]}x{frames[0].left.shape[0]} rendered in "
-                  f"{t_render:.0f} s, {len(ds)} pixels sampled in {t_data:.0f} s")
+    console.print(
+        f"{len(frames)} frames {frames[0].left.shape[1]}x{frames[0].left.shape[0]} rendered in "
+        f"{t_render:.0f} s, {len(ds)} pixels sampled in {t_data:.0f} s"
+    )
 
     t0 = time.perf_counter()
-    result = run_study(ds, cfg, progress=lambda m: console.print(f"  [{time.perf_counter() - t0:5.0f} s] {m}"))
+
+    def note(msg: str) -> None:
+        console.print(f"  [{time.perf_counter() - t0:5.0f} s] {msg}")
+
+    result = run_study(ds, cfg, progress=note)
     console.print(study_table(result))
     console.print(importance_table(result))
 
@@ -139,19 +165,27 @@ def main() -> int:
     for col in ("", "raw stereo (baseline)", "corrected", "ratio"):
         gain.add_column(col, justify="right")
     gain.add_row("per-pixel MAE", f"{1e3 * raw_mae:.2f}", f"{1e3 * cor_mae:.2f}", f"{cor_mae / raw_mae:.2f}")
-    gain.add_row("15x15 patch |mean error|", f"{1e3 * raw_bias:.2f}", f"{1e3 * cor_bias:.2f}",
-                 f"{cor_bias / raw_bias:.2f}")
+    gain.add_row(
+        "15x15 patch |mean error|",
+        f"{1e3 * raw_bias:.2f}",
+        f"{1e3 * cor_bias:.2f}",
+        f"{cor_bias / raw_bias:.2f}",
+    )
     console.print(gain)
 
     model = DepthErrorModel.fit(ds, base, chosen.features, cfg)
-    poses = [TargetPose(d, np.deg2rad(a), 0.7 * i) for i, (d, a) in
-             enumerate([(1.5, 10), (2.0, 25), (2.5, 5), (3.0, 35), (3.5, 15), (4.0, 30)])]
+    poses = [
+        TargetPose(d, np.deg2rad(a), 0.7 * i)
+        for i, (d, a) in enumerate([(1.5, 10), (2.0, 25), (2.5, 5), (3.0, 35), (3.5, 15), (4.0, 30)])
+    ]
     trials = recess_trials(model, sweep, poses, recess_m=(0.4, 0.3, 0.05))
     console.print(recess_table(trials))
     s = recess_summary(trials)
-    console.print(f"recess depth MAE: raw {1e3 * s['recess_depth_mae_raw_m']:.1f} mm, corrected "
-                  f"{1e3 * s['recess_depth_mae_corrected_m']:.1f} mm; stand-off MAE: raw "
-                  f"{1e3 * s['standoff_mae_raw_m']:.1f} mm, corrected {1e3 * s['standoff_mae_corrected_m']:.1f} mm")
+    console.print(
+        f"recess depth MAE: raw {1e3 * s['recess_depth_mae_raw_m']:.1f} mm, corrected "
+        f"{1e3 * s['recess_depth_mae_corrected_m']:.1f} mm; stand-off MAE: raw "
+        f"{1e3 * s['standoff_mae_raw_m']:.1f} mm, corrected {1e3 * s['standoff_mae_corrected_m']:.1f} mm"
+    )
 
     write_results(result, args.out, trials)
     train, test = holdout

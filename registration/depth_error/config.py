@@ -62,6 +62,7 @@ class SamplingConfig(BaseModel):
     # matches: they are counted and reported, and left out of training and of the MAE.
     outlier_disparity_px: float = 1.0
     border_px: int = 8  # pixels this close to the image border are not drawn
+    max_depth_m: float = 8.0  # farther pixels (measured or true) are not drawn: beyond inspection range
     seed: int = 0
 
 

@@ -68,8 +68,8 @@ class DepthErrorModel:
         mask: np.ndarray | None = None,
     ) -> np.ndarray:
         """(H, W) corrected / measured depth on the left image grid (NaN where not corrected).
-        Only pixels in `mask` (default all valid ones) are corrected. Frame scalars the model
-        uses (e.g. temperature_c) must be given."""
+        Only pixels in `mask` (default all valid ones) within the trained depth range are corrected.
+        Frame scalars the model uses (e.g. temperature_c) must be given."""
         missing = [
             f
             for f in self.features
@@ -78,6 +78,9 @@ class DepthErrorModel:
         if missing:
             raise KeyError(f"the depth-error model needs frame values {missing} (e.g. from telemetry)")
         sel = depth.valid if mask is None else (mask & depth.valid)
+        # only inside the depth range the model was trained on: no extrapolation
+        z_m = depth.depth_m
+        sel = sel & (z_m >= self.config.min_depth_m) & (z_m <= self.config.sampling.max_depth_m)
         maps = feature_maps(depth, left, cam0, self.config.features, scalars, self.features)
         X = stack(maps, self.features, sel)
         ok = np.all(np.isfinite(X), axis=1)

@@ -182,7 +182,9 @@ def _sample_mask(
     inner = np.zeros((h, w), bool)
     inner[s.border_px : h - s.border_px, s.border_px : w - s.border_px] = True
     measured = m.depth.valid & m.truth_valid & inner
-    pool = m.inlier & inner & (m.depth.confidence >= s.min_confidence)
+    in_range = (m.depth.depth_m <= s.max_depth_m) & (np.nan_to_num(m.frame.depth_true_m) <= s.max_depth_m)
+    measured &= in_range
+    pool = m.inlier & inner & in_range & (m.depth.confidence >= s.min_confidence)
     ys, xs = np.nonzero(pool)
     mask = np.zeros((h, w), bool)
     if len(ys):

@@ -130,7 +130,7 @@ class TargetPose:
 
 
 _MAX_TEXTURE_TEXELS = 2500  # per side
-_FAR_FACTOR = 5.0  # the target is cut where it is farther than this times its distance
+_FAR_FACTOR = 2.5  # the target is cut where it is farther than this times its distance
 
 
 def _visible_bounds(pose: TargetPose, cam: CameraCalibration, margin: float = 0.05) -> tuple[float, ...]:

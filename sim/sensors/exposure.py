@@ -77,27 +77,25 @@ class SensorResponse:
         vig = np.ascontiguousarray(vignetting, dtype=np.float32).reshape(-1)
         n = rad.size
         e_per_dn = c.full_well_e / 255.0 / self.gain
-        start = int(self._rng.integers(0, _NOISE_BANK - n)) if c.noise and n < _NOISE_BANK else 0
+        if n < _NOISE_BANK:
+            start = int(self._rng.integers(0, _NOISE_BANK - n)) if c.noise else 0
+            noise = self._bank[start : start + n]
+        else:
+            noise = np.resize(self._bank, n)
         out = np.empty(n, dtype=np.uint8)
-        _to_dn(
-            rad, vig, self.scale, bool(c.noise), 1.0 / e_per_dn, (c.read_noise_e / e_per_dn) ** 2,
-            self._bank, start, out,
-        )  # fmt: skip
+        read_var_dn2 = (c.read_noise_e / e_per_dn) ** 2
+        _to_dn(rad, vig, self.scale, bool(c.noise), 1.0 / e_per_dn, read_var_dn2, noise, out)
         return out.reshape(np.shape(radiance))
 
 
 @numba.njit(cache=True, nogil=True, fastmath=True)
-def _to_dn(radiance, vignetting, scale, noise, inv_e_per_dn, read_var_dn2, bank, start, out):
-    """Signal in DN with shot and read noise (unit normals from the bank), rounded and clipped to 8 bits."""
-    nb = bank.size
+def _to_dn(radiance, vignetting, scale, noise_on, inv_e_per_dn, read_var_dn2, noise, out):
+    """Signal in DN with shot and read noise (`noise`: unit normals), rounded and clipped to 8 bits."""
     for i in range(radiance.size):
         s = radiance[i] * scale * vignetting[i]
-        if noise:
-            j = start + i
-            if j >= nb:
-                j %= nb
-            s += math.sqrt(max(s, 0.0) * inv_e_per_dn + read_var_dn2) * bank[j]
-        out[i] = np.uint8(min(max(round(s), 0.0), 255.0))
+        if noise_on:
+            s += math.sqrt(max(s, 0.0) * inv_e_per_dn + read_var_dn2) * noise[i]
+        out[i] = np.uint8(min(max(np.rint(s), 0.0), 255.0))
 
 
 @numba.njit(cache=True, nogil=True)

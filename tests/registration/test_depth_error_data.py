@@ -84,7 +84,9 @@ def test_disparity_error_and_correction_are_consistent():
 
 @pytest.fixture(scope="module")
 def few_frames():
-    return flat_target_frames(FlatTargetSweep(n_frames=3, seed=4, supersample=1, rig=SMALL, distance_m=(1.5, 3.0)))
+    return flat_target_frames(
+        FlatTargetSweep(n_frames=3, seed=4, supersample=1, rig=SMALL, distance_m=(1.5, 3.0))
+    )
 
 
 def test_dataset_rows(few_frames, tmp_path):
