@@ -1,10 +1,14 @@
 """The simulation loop: vehicle physics at the physics rate, the autopilot and its MAVLink
-server at the autopilot rate, listeners after every physics step, paced by the clock.
+server at the autopilot rate, collisions with the structure and listeners after every physics
+step, paced by the clock.
 
-    sim = Simulation(SimConfig())
+    sim = Simulation(SimConfig(), collisions=CollisionDetector(world))   # sim/collision.py
     sim.add_listener(lambda snap: ...)       # sim.state.SimSnapshot after every step
+    sim.add_collision_listener(lambda c: ...)  # sim.collision.Collision when the vehicle crashes
     sim.run_for(10.0)                        # lockstep-style: as fast as possible
     sim.run(stop_event)                      # paced by the clock until stopped
+
+Without a collision detector (no world loaded) the vehicle flies through the structure.
 """
 
 from __future__ import annotations
@@ -22,9 +26,11 @@ from sim.autopilot.core import Autopilot
 from sim.autopilot.params import ParamStore
 from sim.autopilot.server import MavlinkServer
 from sim.clock import SimClock
+from sim.collision import Collision, CollisionDetector, Contact
 from sim.config import FaultConfig, SimConfig
 from sim.state import SimSnapshot, SkyVisibility, StepListener
 from sim.vehicle.control import PositionTarget
+from sim.vehicle.dynamics import P, V, W
 from sim.vehicle.vehicle import FlightSetpoint, SetpointKind, Vehicle
 
 log = logging.getLogger(__name__)
@@ -37,8 +43,16 @@ class SimStats:
     real_time_factor: float = float("nan")
 
 
+CollisionListener = Callable[[Collision], None]
+
+
 class Simulation:
-    def __init__(self, config: SimConfig | None = None, sky_visibility: SkyVisibility | None = None):
+    def __init__(
+        self,
+        config: SimConfig | None = None,
+        sky_visibility: SkyVisibility | None = None,
+        collisions: CollisionDetector | None = None,
+    ):
         self.cfg = config = config or SimConfig()
         self.clock = SimClock(config.clock)
         seeds = np.random.SeedSequence(config.seed).spawn(2)
@@ -62,6 +76,9 @@ class Simulation:
         self._cycles = 0
         self._status_every = max(1, config.autopilot.rate_hz // config.autopilot.status_rate_hz)
         self._calls: queue.SimpleQueue[Callable[[], None]] = queue.SimpleQueue()
+        self.collision_detector = collisions
+        self.collisions: list[Collision] = []  # every crash, in order
+        self._collision_listeners: list[CollisionListener] = []
 
     # ------------------------------------------------------------------ API
     @property
@@ -78,6 +95,17 @@ class Simulation:
 
     def add_listener(self, fn: StepListener) -> None:
         self._listeners.append(fn)
+
+    def add_collision_listener(self, fn: CollisionListener) -> None:
+        """fn(collision) when the vehicle crashes into the structure (in the simulation thread)."""
+        self._collision_listeners.append(fn)
+
+    def attach_collisions(self, detector: CollisionDetector | None) -> None:
+        """Turn collision detection on (or off with None); from another thread, through
+        `call_soon`."""
+        self.collision_detector = detector
+        if detector is not None:
+            detector.reset()
 
     def remove_listener(self, fn: StepListener) -> None:
         self._listeners.remove(fn)
@@ -110,8 +138,13 @@ class Simulation:
         sp = self._setpoint
         if sp.kind is SetpointKind.TRACK and sp.target is not None:
             sp = FlightSetpoint(sp.kind, _extrapolate(sp.target, self.t_s - self._setpoint_t))
+        p_before = self.vehicle.p_world.copy() if self.collision_detector is not None else None
         self.vehicle.step(self.clock.dt_s, sp)
         self.clock.advance()
+        if p_before is not None:
+            contact = self.collision_detector.sweep(p_before, self.vehicle.p_world)
+            if contact is not None:
+                self._on_contact(contact)
         self.stats.steps += 1
         if self._listeners:
             snap = self.snapshot()
@@ -119,6 +152,36 @@ class Simulation:
             for fn in self._listeners:
                 fn(snap)
             self.stats.listener_time_s += time.perf_counter() - t0
+
+    def _on_contact(self, contact: Contact) -> None:
+        """The vehicle touches the structure: it stops against it (no velocity into it, its
+        centre a radius away), and if it was flying the motors stop, as ArduCopter's crash check
+        does, and the crash is announced, kept in `collisions` and passed to the listeners."""
+        s = self.vehicle.s
+        n = contact.normal_world
+        v_into = float(s[V] @ n)
+        s[P] = contact.point_world + n * self.collision_detector.radius_m
+        if v_into < 0:
+            s[V] = s[V] - v_into * n
+        if not self.autopilot.armed:
+            return
+        s[W] = 0.0
+        crash = Collision(
+            t_ns=self.t_ns,
+            element=contact.element,
+            face=contact.face,
+            p_world=s[P].copy(),
+            p_contact_world=contact.point_world.copy(),
+            speed_m_s=max(-v_into, 0.0),
+            normal_world=n.copy(),
+        )
+        self.collisions.append(crash)
+        log.warning("crash: the vehicle hit %s (%s) at %.2f m/s", crash.element, crash.face, crash.speed_m_s)
+        self.autopilot.announce(crash.message, "critical")
+        self.autopilot.announce("Crash: Disarming", "critical")
+        self.autopilot.disarm(force=True)
+        for fn in self._collision_listeners:
+            fn(crash)
 
     def _autopilot_cycle(self) -> None:
         while True:

@@ -291,7 +291,10 @@ class MissionRunner:
                 link.set_mode("GUIDED")
             link.arm()
             self._say("  armed; starting the mission (it takes off by itself)")
-            link.command(mav.MAV_CMD_MISSION_START, 0, 0, name="start mission", retries=5)
+            # from the first item (ArduPilot's 0 is home), not wherever the previous sortie ended:
+            # first_item 0 would resume at the vehicle's current item
+            first = 1 if link.state.is_ardupilot else 0
+            link.command(mav.MAV_CMD_MISSION_START, first, 0, name="start mission", retries=5)
         except (KeyboardInterrupt, LinkError):
             self._disarm_if_on_ground()
             raise
