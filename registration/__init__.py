@@ -4,10 +4,14 @@
     registration.write_outputs(out_dir, result)     # map.ply, defects.geojson, defects.csv, registration.json
 
 `detections="oracle"` uses a simulated log's ground-truth labels instead of the classifier (tests and
-benchmarks). The stereo matcher lives in registration.stereo, calibration in registration.calibration.
+benchmarks). The trajectory (VIO frame) is tied to the world (local ENU at the mission home) through
+the log's telemetry (`registration.align`; `result.alignment`, recorded in registration.json); a log
+without telemetry keeps the VIO frame and is not georeferenced. The stereo matcher lives in
+registration.stereo, calibration in registration.calibration.
 """
 
 # Stereo depth and calibration (registration.stereo, registration.calibration).
+from registration.align import WorldAlignment, estimate_alignment
 from registration.calibration import (
     CalibrationConfig,
     Chessboard,
@@ -16,6 +20,8 @@ from registration.calibration import (
     write_sensor_yamls,
 )
 from registration.config import (
+    AlignConfig,
+    CrackWidthConfig,
     DepthConfig,
     FusionConfig,
     GeometricConfig,
@@ -23,6 +29,7 @@ from registration.config import (
     MeasureConfig,
     RegionConfig,
     RegistrationConfig,
+    ReliefConfig,
     VoteConfig,
 )
 from registration.evaluate import Evaluation, EvaluationConfig, evaluate
@@ -53,8 +60,10 @@ def __getattr__(name: str):
 
 
 __all__ = [
+    "AlignConfig",
     "CalibrationConfig",
     "Chessboard",
+    "CrackWidthConfig",
     "DefectMeasurement",
     "DepthConfig",
     "DepthErrorConfig",
@@ -73,6 +82,7 @@ __all__ = [
     "RegionConfig",
     "RegistrationConfig",
     "RegistrationResult",
+    "ReliefConfig",
     "StereoCalibrationResult",
     "StereoConfig",
     "StereoDepth",
@@ -80,9 +90,11 @@ __all__ = [
     "StereoRectifier",
     "SurfaceMap",
     "VoteConfig",
+    "WorldAlignment",
     "anchor_of",
     "build_dataset",
     "calibrate_stereo",
+    "estimate_alignment",
     "evaluate",
     "register",
     "run_study",

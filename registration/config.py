@@ -60,6 +60,27 @@ class RegionConfig(_Model):
     min_crack_length_m: float = Field(0.05, ge=0.0)
 
 
+class CrackWidthConfig(_Model):
+    """Crack width from the image (registration/crackwidth.py): the integrated darkening across the
+    crack over the interior contrast ('profile', sub-pixel), or twice the distance transform of the
+    binary crack pixels ('binary', floored at a pixel; also the fallback)."""
+
+    method: Literal["profile", "binary"] = "profile"
+    # Darkening of an open crack's interior against the concrete around it (a shadowed gap: 0.8-0.95);
+    # raised to what a crack shows where its core fills a pixel (`contrast_percentile` of the peaks).
+    interior_contrast: float = Field(0.85, gt=0.0, le=1.0)
+    contrast_percentile: float = Field(90.0, ge=0.0, le=100.0)
+    profile_half_px: float = Field(8.0, gt=1.0)  # the profile runs this far either side
+    profile_step_px: float = Field(0.25, gt=0.0)
+    core_margin_px: float = Field(2.0, ge=0.0)  # the integral runs this far beyond the binary half-width
+    min_core_px: float = Field(2.5, gt=0.0)
+    min_background_dn: float = Field(10.0, ge=0.0)  # profiles on darker ground are not used
+    normal_radius_px: int = Field(4, ge=2)  # skeleton direction from pixels this close
+    sample_every_px: int = Field(1, ge=1)
+    min_samples: int = Field(5, ge=1)
+    image_gamma: float = Field(1.0, gt=0.0)  # grey level to linear radiance: (I / 255)^gamma
+
+
 class MeasureConfig(_Model):
     """Measurements of one region."""
 
@@ -74,9 +95,39 @@ class MeasureConfig(_Model):
     spall_search_m: float = Field(0.06, ge=0.0)  # the depression is searched this far around the votes
     raster_m: float = Field(0.004, gt=0.0)  # outline and crack skeleton raster on the region's plane
     crack_spur_m: float = Field(0.025, ge=0.0)  # skeleton side branches shorter than this are spurs
-    width_views: int = Field(3, ge=1)  # crack width from this many best views
+    width_views: int = Field(5, ge=1)  # crack width from this many best views
+    crack_width: CrackWidthConfig = Field(default_factory=CrackWidthConfig)
+    crack_footprint_px: int = Field(4, ge=1)  # crack pixels this close to the region's projected cells
     crack_seg_block_px: int = Field(15, ge=3)  # black-hat size for crack pixels in crack windows
     crack_seg_k_sigma: float = Field(3.0, gt=0.0)
+
+
+class ReliefConfig(_Model):
+    """Spall depth from the per-view depth maps (registration/relief.py): each view's points on a
+    raster in the region's plane, levelled on that view's own ring, the median across views."""
+
+    enabled: bool = True  # off: area, depth and volume from the fused mesh
+    views: int = Field(16, ge=1)  # best views of each region used (most rays on it first)
+    min_views: int = Field(3, ge=1)
+    min_views_per_cell: int = Field(2, ge=1)
+    raster_m: float = Field(0.004, gt=0.0)
+    ring_inner_m: float = Field(0.015, ge=0.0)  # the reference ring starts this far out ...
+    ring_outer_m: float = Field(0.06, gt=0.0)  # ... and ends here
+    ring_iterations: int = Field(1, ge=0)  # the ring is moved out of the depression found this often
+    ring_trim_sigma: float = Field(2.5, gt=0.0)
+    min_ring_points: int = Field(200, ge=3)
+    min_points_per_cell: int = Field(1, ge=1)
+    search_m: float = Field(0.06, ge=0.0)  # the depression is searched this far around the region
+    max_height_m: float = Field(0.12, gt=0.0)  # points farther from the plane are other surfaces
+    floor_m: float = Field(0.003, ge=0.0)  # depth below the plane that counts as depressed
+    smooth_px: int = Field(3, ge=1)  # box filter of the depth raster before thresholding
+    hole_fill_px: int = Field(2, ge=0)
+    close_px: int = Field(1, ge=0)  # morphological closing of the extent
+    max_depth_percentile: float = Field(99.0, gt=0.0, le=100.0)
+    # Stereo settings of the measurement views (None: the map's); the depth is finer here than
+    # the map needs: smaller blocks and weaker smoothing keep shallow relief.
+    stereo: StereoConfig | None = None
+    depth_error_model: Path | None = None  # a registration.depth_error model file to correct depth
 
 
 class GeometricConfig(_Model):
@@ -94,6 +145,18 @@ class GeometricConfig(_Model):
     smooth_passes: int = Field(2, ge=0)
     min_edge_pixels: int = Field(10, ge=1)  # edge components smaller than this are dropped
     sobel_threshold_m_per_px: float = Field(0.003, gt=0.0)  # baseline: |grad z| above this is an edge
+    # On the map (registration/depth_steps.py): run on every n-th fused frame's depth, cast the edges
+    # onto the surface, confirm spall outlines, and report steps away from defects as findings.
+    enabled: bool = True
+    findings: bool = True  # report depth steps the classifier did not mark as their own findings
+    frame_step: int = Field(2, ge=1)
+    max_step_m: float = Field(0.1, gt=0.0)  # larger steps are occluding boundaries, not offsets
+    min_views: int = Field(2, ge=1)  # a finding's cells carry edges in at least this many views
+    near_defect_m: float = Field(0.04, ge=0.0)  # edges this close to a classified defect confirm it
+    merge_gap_m: float = Field(0.025, gt=0.0)
+    min_finding_length_m: float = Field(0.05, ge=0.0)
+    min_finding_cells: int = Field(5, ge=1)
+    confirm_tol_m: float = Field(0.015, gt=0.0)  # outline points this close to an edge cell are confirmed
 
 
 class GeorefConfig(_Model):
@@ -104,14 +167,47 @@ class GeorefConfig(_Model):
     alt_m: float | None = None
 
 
+class AlignConfig(_Model):
+    """How the trajectory's frame is tied to the world (local ENU at the mission home): T_world_vio
+    from the autopilot's telemetry (registration/align.py)."""
+
+    # auto: from telemetry when the log has enough good samples, else world = the trajectory's frame
+    # (not georeferenced); telemetry: required (error without it); trajectory: the trajectory is
+    # already in world ENU (ground truth, or a system that aligned it) and is georeferenced as is.
+    mode: Literal["auto", "telemetry", "trajectory"] = "auto"
+    dof: Literal[4, 6] = 4  # 4: yaw + translation (gravity is shared); 6: full rotation too
+    streams: tuple[str, ...] = ("telemetry", "telemetry_gcs")  # the first present one is used
+    # geodetic: lat/lon/alt through the anchor (what any autopilot reports); local: x/y/z_enu_m.
+    position: Literal["auto", "geodetic", "local"] = "auto"
+    min_fix_type: int = Field(3, ge=0)  # 3: 3D fix (MAVLink GPS_FIX_TYPE_3D_FIX and better)
+    min_satellites: int = Field(6, ge=0)
+    lever_arm_m: tuple[float, float, float] | None = None  # head IMU from the vehicle centre, FLU
+    min_samples: int = Field(20, ge=3)
+    ransac_iterations: int = Field(200, ge=1)
+    ransac_threshold_m: float = Field(1.0, gt=0.0)  # minimal-set hypotheses are scored by this
+    outlier_sigmas: float = Field(4.0, gt=0.0)  # final inliers: within this many robust sigmas (or the above)
+    huber_k: float = Field(1.345, gt=0.0)  # Huber threshold in robust sigmas
+    irls_iterations: int = Field(10, ge=0)
+    # Yaw from positions needs horizontal motion; the heading from the attitude (telemetry yaw +
+    # gimbal yaw) is used instead when its sigma, with this bias (compass, EKF) added, is smaller.
+    heading_bias_sigma_rad: float = Field(0.03, gt=0.0)
+    max_yaw_sigma_rad: float = Field(0.05, gt=0.0)  # above this the note warns that yaw is poorly known
+    # A constant GPS bias does not show in the residuals: its sigma per axis (east, north, up) is
+    # added to the translation's. None: as large as the residual scatter of each axis.
+    bias_sigma_m: tuple[float, float, float] | None = None
+    seed: int = 0
+
+
 class RegistrationConfig(_Model):
     depth: DepthConfig = Field(default_factory=DepthConfig)
     fusion: FusionConfig = Field(default_factory=FusionConfig)
     vote: VoteConfig = Field(default_factory=VoteConfig)
     regions: RegionConfig = Field(default_factory=RegionConfig)
     measure: MeasureConfig = Field(default_factory=MeasureConfig)
+    relief: ReliefConfig = Field(default_factory=ReliefConfig)
     geometric: GeometricConfig = Field(default_factory=GeometricConfig)
     georef: GeorefConfig = Field(default_factory=GeorefConfig)
+    align: AlignConfig = Field(default_factory=AlignConfig)
     camera: str = "cam0"
     right_camera: str = "cam1"
     pose_tolerance_ns: int = Field(30_000_000, ge=0)  # frames this far outside the trajectory are skipped

@@ -9,7 +9,18 @@ Matching rule:
   for a crack within `near_m` of its polylines. A defect is found when a region matches it.
 - A region that matches no true defect (in scope or not) is a false region.
 - Errors are taken from the largest region matched to each found defect: position (spall centroid
-  distance; crack centroid to polyline), relative area, max depth, volume, crack length.
+  distance; crack centroid to polyline), relative area, max depth, volume, crack length (signed
+  relative errors in `Match`; the summary gives the median of their magnitudes and, as `*_bias`,
+  their signed median).
+
+Two frames (`Evaluation.summary["frames"]` says which is which):
+- *map* (map-relative accuracy, what the <= 5 cm target is about): the estimated trajectory is
+  aligned to the ground truth with SE(3) (Umeyama, evo) and the map and defects moved with it;
+  matching, recall and the `position_error_*` figures are taken here whenever the log has ground
+  truth poses.
+- *world* (absolute, limited by the GPS that tied the trajectory to the world): defect positions
+  as registered, against the true world positions: `world_position_error_*`. None when the world
+  frame is only the VIO frame (no telemetry).
 """
 
 from __future__ import annotations
@@ -19,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import cKDTree
 
-from flightlog import DefectsTruth, DefectTruth
+from flightlog import DefectsTruth, DefectTruth, Trajectory
 from registration.pipeline import RegistrationResult
 
 
@@ -39,7 +50,8 @@ class Match:
     in_scope: bool
     found: bool
     region_id: str | None = None
-    position_error_m: float | None = None
+    position_error_m: float | None = None  # map-relative (or world, when there is no ground truth)
+    world_position_error_m: float | None = None  # absolute, in the world frame
     area_rel_error: float | None = None
     max_depth_rel_error: float | None = None
     mean_depth_rel_error: float | None = None
@@ -54,6 +66,33 @@ class Evaluation:
     false_regions: list[str]
     surface_area_m2: float
     summary: dict = field(default_factory=dict)
+    frame: str = "world"  # where matching and `position_error_m` were taken: "map" or "world"
+    T_true_world: np.ndarray | None = None  # the SE(3) alignment of the map frame
+    world_frame: str = "world"  # the registration's world: telemetry, trajectory or vio
+
+
+def map_alignment(traj_world: Trajectory, groundtruth: Trajectory) -> np.ndarray | None:
+    """T_true_world (4x4): the SE(3) that best maps the estimated trajectory onto the ground truth
+    at the same times (Umeyama without scale, evo), or None with too little overlap."""
+    from evo.core.geometry import umeyama_alignment
+
+    t = traj_world.t_ns
+    t = t[(t >= groundtruth.t_ns[0]) & (t <= groundtruth.t_ns[-1])]
+    if len(t) < 3:
+        return None
+    est = traj_world.interpolate(t).p_world_body
+    true = groundtruth.interpolate(t).p_world_body
+    if np.linalg.matrix_rank(est - est.mean(0), tol=1e-3) < 2:
+        return None
+    R, tr, _ = umeyama_alignment(est.T, true.T, with_scale=False)
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, tr
+    return T
+
+
+def _moved(T: np.ndarray, p: np.ndarray) -> np.ndarray:
+    p = np.asarray(p, float)
+    return p @ T[:3, :3].T + T[:3, 3]
 
 
 def _points(d: DefectTruth) -> np.ndarray:
@@ -75,25 +114,47 @@ def _near_fraction(cells_xyz: np.ndarray, d: DefectTruth, near_m: float) -> floa
 def _rel(a, b) -> float | None:
     if a is None or b is None or b == 0:
         return None
-    return float(abs(a - b) / abs(b))
+    return float((a - b) / abs(b))
+
+
+def _groundtruth(result: RegistrationResult) -> Trajectory | None:
+    if result.log_root is None:
+        return None
+    from flightlog import FlightLog
+
+    flight = FlightLog.open(result.log_root)
+    return flight.groundtruth.trajectory if flight.has_groundtruth else None
 
 
 def evaluate(
-    result: RegistrationResult, truth: DefectsTruth, cfg: EvaluationConfig | None = None
+    result: RegistrationResult,
+    truth: DefectsTruth,
+    cfg: EvaluationConfig | None = None,
+    groundtruth: Trajectory | None = None,
 ) -> Evaluation:
+    """Match the registered defects to the true ones (module docstring). `groundtruth`: the true
+    body trajectory (default: the log's, if it has one) for the map-relative frame."""
     cfg = cfg or EvaluationConfig()
     s = result.surface
+    gt = groundtruth if groundtruth is not None else _groundtruth(result)
+    T = None
+    if gt is not None and result.trajectory_world is not None:
+        T = map_alignment(result.trajectory_world, gt)
+    frame = "map" if T is not None else "world"
+    M = T if T is not None else np.eye(4)
+    world_source = result.alignment.source if result.alignment is not None else "trajectory"
+    absolute_ok = world_source != "vio"
+    verts = _moved(M, s.vertices_world)
     seen = result.votes.views >= cfg.min_views
-    seen_tree = cKDTree(s.vertices_world[seen]) if seen.any() else None
+    seen_tree = cKDTree(verts[seen]) if seen.any() else None
     region_hits: dict[str, list[tuple[float, object]]] = {}
     matched_regions: set[str] = set()
     for reg in result.defects:
-        xyz = s.vertices_world[reg.cells]
+        xyz = verts[reg.cells]
         for d in truth.defects:
             if d.kind != reg.kind:
                 continue
-            f = _near_fraction(xyz, d, cfg.near_m)
-            if f >= 0.5:
+            if _near_fraction(xyz, d, cfg.near_m) >= 0.5:
                 region_hits.setdefault(d.id, []).append((len(reg.cells), reg))
                 matched_regions.add(reg.id)
     matches = []
@@ -108,20 +169,27 @@ def evaluate(
         if m.found:
             reg = max(region_hits[d.id], key=lambda t: t[0])[1]
             m.region_id = reg.id
+            c_frame = _moved(M, reg.centroid_world)
             if d.kind == "spalling":
-                m.position_error_m = float(np.linalg.norm(reg.centroid_world - np.asarray(d.centroid_world)))
+                true_c = np.asarray(d.centroid_world)
+                m.position_error_m = float(np.linalg.norm(c_frame - true_c))
+                if absolute_ok:
+                    m.world_position_error_m = float(np.linalg.norm(reg.centroid_world - true_c))
                 m.area_rel_error = _rel(reg.area_m2, d.area_m2)
                 m.max_depth_rel_error = _rel(reg.max_depth_m, d.max_depth_m)
                 m.mean_depth_rel_error = _rel(reg.mean_depth_m, d.mean_depth_m)
                 m.volume_rel_error = _rel(reg.volume_m3, d.volume_m3)
             else:
-                m.position_error_m = float(cKDTree(_points(d)).query(reg.centroid_world)[0])
+                tree = cKDTree(_points(d))
+                m.position_error_m = float(tree.query(c_frame)[0])
+                if absolute_ok:
+                    m.world_position_error_m = float(tree.query(reg.centroid_world)[0])
                 m.length_rel_error = _rel(reg.length_m, d.length_m)
                 if reg.mean_width_m is not None and d.mean_width_m is not None:
                     m.width_error_m = float(reg.mean_width_m - d.mean_width_m)
         matches.append(m)
     false = [r.id for r in result.defects if r.id not in matched_regions]
-    ev = Evaluation(matches, false, s.area_m2)
+    ev = Evaluation(matches, false, s.area_m2, frame=frame, T_true_world=T, world_frame=world_source)
     ev.summary = summarize(ev)
     return ev
 
@@ -131,8 +199,26 @@ def _stat(vals: list, fn) -> float | None:
     return float(fn(v)) if v else None
 
 
+def _abs_median(vals: list) -> float | None:
+    v = [abs(x) for x in vals if x is not None]
+    return float(np.median(v)) if v else None
+
+
 def summarize(ev: Evaluation) -> dict:
     out: dict = {
+        "frames": {
+            "position_error": (
+                "map-relative: the estimated trajectory aligned to the ground truth with SE(3)"
+                if ev.frame == "map"
+                else "world frame (no ground-truth trajectory to align to)"
+            ),
+            "world_position_error": (
+                f"absolute, in the world frame (tied to it by: {ev.world_frame})"
+                if ev.world_frame != "vio"
+                else "not available: the world frame is the VIO frame (no telemetry)"
+            ),
+            "matching": ev.frame,
+        },
         "surface_area_m2": ev.surface_area_m2,
         "false_regions": len(ev.false_regions),
         "false_per_10m2": 10.0 * len(ev.false_regions) / max(ev.surface_area_m2, 1e-9),
@@ -140,17 +226,19 @@ def summarize(ev: Evaluation) -> dict:
     for kind in ("spalling", "crack"):
         scope = [m for m in ev.matches if m.kind == kind and m.in_scope]
         found = [m for m in scope if m.found]
-        out[kind] = {
+        k = {
             "in_scope": len(scope),
             "found": len(found),
             "recall": len(found) / len(scope) if scope else None,
             "position_error_m_median": _stat([m.position_error_m for m in found], np.median),
             "position_error_m_max": _stat([m.position_error_m for m in found], np.max),
-            "area_rel_error_median": _stat([m.area_rel_error for m in found], np.median),
-            "max_depth_rel_error_median": _stat([m.max_depth_rel_error for m in found], np.median),
-            "mean_depth_rel_error_median": _stat([m.mean_depth_rel_error for m in found], np.median),
-            "volume_rel_error_median": _stat([m.volume_rel_error for m in found], np.median),
-            "length_rel_error_median": _stat([m.length_rel_error for m in found], np.median),
-            "width_error_m_median": _stat([m.width_error_m for m in found], np.median),
+            "world_position_error_m_median": _stat([m.world_position_error_m for m in found], np.median),
+            "world_position_error_m_max": _stat([m.world_position_error_m for m in found], np.max),
         }
+        for name in ("area", "max_depth", "mean_depth", "volume", "length"):
+            vals = [getattr(m, f"{name}_rel_error") for m in found]
+            k[f"{name}_rel_error_median"] = _abs_median(vals)
+            k[f"{name}_rel_error_bias"] = _stat(vals, np.median)
+        k["width_error_m_median"] = _stat([m.width_error_m for m in found], np.median)
+        out[kind] = k
     return out

@@ -10,7 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from flightlog import DEFECT_CLASSES, import_open3d
+from flightlog import DEFECT_CLASSES, import_open3d, write_tum
+from registration.depth_steps import DepthStepFinding
 from registration.measure import DefectMeasurement
 from registration.pipeline import RegistrationResult
 
@@ -37,6 +38,8 @@ CSV_COLUMNS = (
     "gsd_m_per_px",
     "extent_source",
     "geometric_edge_fraction",
+    "width_method",
+    "step_m",
 )
 
 
@@ -83,9 +86,23 @@ def defect_properties(d: DefectMeasurement) -> dict:
         "gsd_m_per_px": _num(d.gsd_m_per_px),
         "extent_source": d.extent_source,
         "geometric_edge_fraction": _num(d.geometric_edge_fraction),
+        "width_method": d.width_method,
         "centroid_world_m": [float(x) for x in d.centroid_world],
         "normal_world": [float(x) for x in d.normal_world],
         "best_views": [int(i) for i in d.best_views[:5]],
+    }
+
+
+def step_properties(g: DepthStepFinding) -> dict:
+    """A geometric finding (a depth step the classifier did not mark)."""
+    return {
+        "id": g.id,
+        "class": "depth_step",
+        "step_m": _num(g.step_m),
+        "length_m": _num(g.length_m),
+        "views": int(g.views),
+        "centroid_world_m": [float(x) for x in g.centroid_world],
+        "normal_world": [float(x) for x in g.normal_world],
     }
 
 
@@ -102,10 +119,22 @@ def write_geojson(path: Path | str, result: RegistrationResult) -> Path:
             geom = {"type": "Point", "coordinates": [d.lon_deg, d.lat_deg, d.alt_m]}
         props = defect_properties(d) | {"lat_deg": d.lat_deg, "lon_deg": d.lon_deg, "alt_m": d.alt_m}
         feats.append({"type": "Feature", "id": d.id, "geometry": geom, "properties": props})
+    if result.anchor is not None:
+        for g in result.depth_steps:
+            line = result.anchor.to_wgs84(g.outline_world if len(g.outline_world) >= 2 else g.centroid_world)
+            coords = [[float(lon), float(lat), float(alt)] for lat, lon, alt in line]
+            geom = (
+                {"type": "LineString", "coordinates": coords}
+                if len(coords) >= 2
+                else {"type": "Point", "coordinates": coords[0]}
+            )
+            feats.append({"type": "Feature", "id": g.id, "geometry": geom, "properties": step_properties(g)})
     doc = {"type": "FeatureCollection", "features": feats}
     if result.anchor is not None:
         a = result.anchor
         doc["anchor"] = {"lat_deg": a.lat_deg, "lon_deg": a.lon_deg, "alt_m": a.alt_m, "source": a.source}
+    else:
+        doc["note"] = "not georeferenced: " + (result.alignment.note if result.alignment else "no anchor")
     path = Path(path)
     path.write_text(json.dumps(doc, indent=1))
     return path
@@ -129,6 +158,14 @@ def write_csv(path: Path | str, result: RegistrationResult) -> Path:
                 "kind": d.kind,
             } | p
             w.writerow(["" if row.get(k) is None else row[k] for k in CSV_COLUMNS])
+        for g in result.depth_steps:
+            c = g.centroid_world
+            lat = lon = alt = None
+            if result.anchor is not None:
+                lat, lon, alt = map(float, result.anchor.to_wgs84(c)[0])
+            row = step_properties(g) | {"kind": "depth_step", "x_m": c[0], "y_m": c[1], "z_m": c[2]}
+            row |= {"lat_deg": lat, "lon_deg": lon, "alt_m": alt}
+            w.writerow(["" if row.get(k) is None else row[k] for k in CSV_COLUMNS])
     return path
 
 
@@ -141,6 +178,7 @@ def write_summary(path: Path | str, result: RegistrationResult, extra: dict | No
         "classes": list(DEFECT_CLASSES),
         "map": {"cells": len(result.surface), "area_m2": result.surface.area_m2},
         "times_s_per_frame": result.times.per_frame(),
+        "world_alignment": None if result.alignment is None else result.alignment.to_dict(),
         "frames": result.times.frames,
         "skipped_frames": result.skipped_frames,
         "anchor": None
@@ -162,6 +200,10 @@ def write_summary(path: Path | str, result: RegistrationResult, extra: dict | No
             }
             for d in result.defects
         ],
+        "depth_steps": [
+            step_properties(g) | {"polyline_world_m": np.asarray(g.outline_world).round(4).tolist()}
+            for g in result.depth_steps
+        ],
         "views": [
             {
                 "index": r.index,
@@ -179,11 +221,18 @@ def write_summary(path: Path | str, result: RegistrationResult, extra: dict | No
 
 
 def write_outputs(out: Path | str, result: RegistrationResult, extra: dict | None = None) -> dict[str, Path]:
+    """map.ply, defects.geojson, defects.csv, registration.json and trajectory_world.tum (the trajectory
+    moved into the world frame the map is in) in `out`."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    files = {}
+    extra = dict(extra or {})
+    if result.trajectory_world is not None:
+        files["trajectory_world"] = write_tum(out / "trajectory_world.tum", result.trajectory_world)
+        extra.setdefault("trajectory_world", str(files["trajectory_world"]))
     return {
         "map": write_map_ply(out / "map.ply", result),
         "geojson": write_geojson(out / "defects.geojson", result),
         "csv": write_csv(out / "defects.csv", result),
         "summary": write_summary(out / "registration.json", result, extra),
-    }
+    } | files

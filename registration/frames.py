@@ -16,7 +16,7 @@ import numpy as np
 
 from flightlog import FlightLog, LogError, Trajectory, read_gray
 from registration.config import DepthConfig
-from registration.stereo import StereoDepthEstimator, StereoRectifier
+from registration.stereo import StereoConfig, StereoDepthEstimator, StereoRectifier
 
 log = logging.getLogger(__name__)
 
@@ -160,3 +160,58 @@ class FrameSource:
         depth[~(depth <= self.cfg.max_depth_m)] = np.nan
         T_world_cam = self.poses.T_world_cam(pair.t_ns)
         return FrameDepth(pair.t_ns, index, left, left_rect, depth, T_world_cam, T_world_cam @ self.R_rect)
+
+
+class ViewPoints:
+    """Depth points of single views in the world, on the original left image grid: the simulator's
+    ground truth, or stereo with the measurement's own settings and an optional learned depth-error
+    correction (registration.depth_error). Used where the fused map is too coarse (spall relief)."""
+
+    def __init__(self, frames: FrameSource, stereo: StereoConfig | None = None, correction_path=None):
+        self.frames = frames
+        self.cfg = frames.cfg
+        self.correction = None
+        stereo_cfg = stereo or frames.cfg.stereo
+        if correction_path is not None:
+            from registration.depth_error import DepthErrorModel
+
+            self.correction = DepthErrorModel.load(correction_path)
+            stereo_cfg = self.correction.config.stereo  # a model only fits the matcher it was trained on
+        self.estimator = StereoDepthEstimator.for_min_depth(
+            frames.cam, frames.cam_right, frames.cfg.min_depth_m, stereo_cfg
+        )
+        cam = frames.cam
+        u, v = np.meshgrid(np.arange(cam.width, dtype=np.float64), np.arange(cam.height, dtype=np.float64))
+        xy = cam.undistort_normalized(np.stack([u.ravel(), v.ravel()], axis=1))
+        self._rays = np.concatenate([xy, np.ones((len(xy), 1))], axis=1).reshape(cam.height, cam.width, 3)
+        self._pairs = dict(frames.pairs)
+
+    def __call__(self, index: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """(points (N, 3) world, pixel (v, u) (N, 2)) of frame `index`, or None if it is unusable."""
+        pair = self._pairs.get(index)
+        if pair is None:
+            return None
+        log_ = self.frames.log
+        try:
+            left = read_gray(pair.left)
+            right = None if self.cfg.source == "groundtruth" else read_gray(pair.right)
+        except LogError as exc:
+            log_.issues.add("unreadable_image", exc.path, str(exc), pair.t_ns)
+            return None
+        if self.cfg.source == "groundtruth":
+            z = log_.read_depth_m(self.frames.camera, pair.t_ns)
+            if z is None:
+                return None
+            p_cam = self._rays * z[..., None]
+            ok = z > 0
+        else:
+            ld = self.estimator.compute(left, right).on_left_image()
+            if self.correction is not None:
+                ld = self.correction.correct(ld, left, self.frames.cam, {"temperature_c": 20.0})
+            p_cam = ld.p_in_left_m
+            ok = ld.valid & (ld.confidence >= self.cfg.min_confidence)
+        ok &= p_cam[..., 2] <= self.cfg.max_depth_m
+        T = self.frames.poses.T_world_cam(pair.t_ns)
+        vu = np.argwhere(ok)
+        p = p_cam[ok].astype(np.float64) @ T[:3, :3].T + T[:3, 3]
+        return p, vu

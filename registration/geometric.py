@@ -20,6 +20,15 @@ class DepthEdges:
     mask: np.ndarray  # (H, W) bool, true depth-step edges
     seeds: np.ndarray  # (H, W) bool, Canny seeds
     steps_m: list[float]  # depth step of each accepted edge component
+    labels: np.ndarray | None = None  # (H, W) int32: k + 1 on the pixels of accepted component k
+
+    def step_map_m(self) -> np.ndarray:
+        """(H, W) float32: each edge pixel's component step (m), NaN elsewhere."""
+        out = np.full(self.mask.shape, np.nan, np.float32)
+        if self.labels is not None and self.steps_m:
+            lut = np.concatenate([[np.nan], np.asarray(self.steps_m, np.float32)])
+            out = lut[self.labels].astype(np.float32)
+        return out
 
 
 def _filled(depth_m: np.ndarray, smooth_px: int, passes: int = 1) -> tuple[np.ndarray, np.ndarray]:
@@ -48,7 +57,24 @@ def canny_seeds(depth_m: np.ndarray, valid: np.ndarray, cfg: GeometricConfig) ->
     return edges & (cv2.erode(valid.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0)
 
 
-def _grow(depth: np.ndarray, valid: np.ndarray, seed_xy: tuple[int, int], cfg: GeometricConfig) -> np.ndarray:
+@dataclass
+class _Grown:
+    """A grown region inside its window (x0, y0 of the window in the image)."""
+
+    mask: np.ndarray  # (h, w) bool in the window
+    x0: int
+    y0: int
+
+    def contains(self, x: int, y: int) -> bool:
+        h, w = self.mask.shape
+        return 0 <= x - self.x0 < w and 0 <= y - self.y0 < h and bool(self.mask[y - self.y0, x - self.x0])
+
+    def median(self, depth: np.ndarray) -> float:
+        h, w = self.mask.shape
+        return float(np.median(depth[self.y0 : self.y0 + h, self.x0 : self.x0 + w][self.mask]))
+
+
+def _grow(depth: np.ndarray, valid: np.ndarray, seed_xy: tuple[int, int], cfg: GeometricConfig) -> _Grown:
     """Connected region within `similarity_m` of the seed's depth, inside the radius window (relative to the
     seed: median filtering of a noisy step leaves a ramp that neighbour-to-neighbour growth would cross)."""
     h, w = depth.shape
@@ -58,14 +84,10 @@ def _grow(depth: np.ndarray, valid: np.ndarray, seed_xy: tuple[int, int], cfg: G
     win = np.ascontiguousarray(depth[y0:y1, x0:x1])
     mask = np.zeros((y1 - y0 + 2, x1 - x0 + 2), np.uint8)
     mask[1:-1, 1:-1][~valid[y0:y1, x0:x1]] = 1  # invalid pixels block the growth
-    mask_before = mask.copy()
     tol = float(cfg.similarity_m)
     flags = 4 | cv2.FLOODFILL_MASK_ONLY | cv2.FLOODFILL_FIXED_RANGE | (255 << 8)
     cv2.floodFill(win, mask, (x - x0, y - y0), 0, tol, tol, flags)
-    grown = (mask == 255) & (mask_before == 0)
-    out = np.zeros((h, w), bool)
-    out[y0:y1, x0:x1] = grown[1:-1, 1:-1]
-    return out
+    return _Grown(mask[1:-1, 1:-1] == 255, x0, y0)
 
 
 def _width_px(region: np.ndarray) -> float:
@@ -85,13 +107,18 @@ def detect_depth_edges(depth_m: np.ndarray, cfg: GeometricConfig | None = None, 
     gx = cv2.Sobel(depth, cv2.CV_32F, 1, 0, ksize=3)
     gy = cv2.Sobel(depth, cv2.CV_32F, 0, 1, ksize=3)
     out = np.zeros(depth.shape, bool)
+    labels = np.zeros(depth.shape, np.int32)
     steps = []
     off = 3  # px either side of the edge where the regions start
     h, w = depth.shape
+    flat = lab.ravel()
+    order = np.argsort(flat, kind="stable")
+    starts = np.searchsorted(flat[order], np.arange(n + 1))
     for k in range(1, n):
         if stats[k, cv2.CC_STAT_AREA] < cfg.min_edge_pixels:
             continue
-        ys, xs = np.nonzero(lab == k)
+        pix = order[starts[k] : starts[k + 1]]
+        ys, xs = np.divmod(pix, w)
         pick = np.linspace(0, len(xs) - 1, min(seeds_per_edge, len(xs))).astype(int)
         votes = []
         for i in pick:
@@ -105,18 +132,19 @@ def detect_depth_edges(depth_m: np.ndarray, cfg: GeometricConfig | None = None, 
             if not all(0 <= p[0] < w and 0 <= p[1] < h and valid[p[1], p[0]] for p in (a, b)):
                 continue
             ra, rb = _grow(depth, valid, a, cfg), _grow(depth, valid, b, cfg)
-            if ra[b[1], b[0]] or rb[a[1], a[0]]:
+            if ra.contains(*b) or rb.contains(*a):
                 votes.append(None)  # one region reaches the other side: a smooth ramp, not a step
                 continue
-            if min(_width_px(ra), _width_px(rb)) <= cfg.slit_max_width_px:
+            if min(_width_px(ra.mask), _width_px(rb.mask)) <= cfg.slit_max_width_px:
                 votes.append(None)  # a slit between parallel edges
                 continue
-            votes.append(abs(float(np.median(depth[ra])) - float(np.median(depth[rb]))))
+            votes.append(abs(ra.median(depth) - rb.median(depth)))
         good = [v for v in votes if v is not None and v > cfg.step_m]
         if votes and len(good) * 2 > len(votes):
-            out |= lab == k
+            out.ravel()[pix] = True
             steps.append(float(np.median(good)))
-    return DepthEdges(out, seeds, steps)
+            labels.ravel()[pix] = len(steps)
+    return DepthEdges(out, seeds, steps, labels)
 
 
 def sobel_edges(depth_m: np.ndarray, cfg: GeometricConfig | None = None) -> np.ndarray:

@@ -3,9 +3,9 @@
 - Surface: a RANSAC plane (open3d `segment_plane`) through the cells of a ring around the region.
 - Spalling: extent from the cells below that plane (or the voted cells), opening area (cell areas
   projected on the plane), max and mean depth below the plane, volume = sum(depth x projected area).
-- Crack: length of the skeleton of its cells on the plane; width from the image: twice the distance
-  transform along the skeleton of the crack pixels, minus one pixel (pixel centres), times the GSD
-  of that view (range / focal length), the median over the best views.
+- Crack: length of the skeleton of its cells on the plane; width from the image of the best views
+  (registration/crackwidth.py: the integrated darkening across the crack over its interior
+  contrast, sub-pixel; or the binary distance-transform width), the median over the views.
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ from scipy.spatial import ConvexHull, cKDTree
 
 from flightlog import CLASS_ID, CameraCalibration, import_open3d
 from registration.config import MeasureConfig
+from registration.crackwidth import ViewWidths, view_widths
 from registration.fusion import SurfaceMap
 from registration.raster import PlaneFrame, outline, pruned_length_px, rasterize, smooth_mask, thin
 from registration.regions import Region, cluster_cells
@@ -51,6 +52,7 @@ class DefectMeasurement:
     mean_width_m: float | None = None
     plane_rms_m: float | None = None
     extent_source: str = "votes"
+    width_method: str | None = None  # crack: "profile" (sub-pixel) or "binary"
     geometric_edge_fraction: float | None = None  # share of the outline confirmed by depth edges
     lat_deg: float | None = None
     lon_deg: float | None = None
@@ -148,7 +150,7 @@ class RegionMeasurer:
             centroid_world=centroid,
             normal_world=plane.normal,
             area_m2=float(proj_area.sum()),
-            extent_m=_max_extent(uv),
+            extent_m=max_extent(uv),
             outline_world=plane.to_3d(out2d),
             confidence=conf,
             views=views,
@@ -168,10 +170,11 @@ class RegionMeasurer:
             skel = thin(smooth_mask(raster.mask, 0.5 * self.voxel_m / self.cfg.raster_m))
             spur_px = round(self.cfg.crack_spur_m / self.cfg.raster_m)
             m.length_m = pruned_length_px(skel, spur_px) * self.cfg.raster_m
-            widths = self._crack_widths(cells, records, best, images)
+            widths = self._crack_widths(cells, records, best, images, plane)
             if widths:
-                m.mean_width_m = float(np.median([a for a, _ in widths]))
-                m.max_width_m = float(np.median([b for _, b in widths]))
+                m.mean_width_m = float(np.median([w.mean_m for w in widths]))
+                m.max_width_m = float(np.median([w.max_m for w in widths]))
+                m.width_method = widths[0].method if len({w.method for w in widths}) == 1 else "mixed"
                 if m.length_m is not None:
                     m.area_m2 = m.length_m * m.mean_width_m
         return m
@@ -189,18 +192,19 @@ class RegionMeasurer:
         top = scored[: self.cfg.width_views]
         return len(scored), [s[1] for s in scored], float(np.mean([s[2] for s in top]))
 
-    def _crack_widths(self, cells, records, best, images) -> list[tuple[float, float]]:
+    def _crack_widths(self, cells, records, best, images, plane: PlaneFrame) -> list[ViewWidths]:
+        """Widths in the best views (registration/crackwidth.py): the crack's own pixels are those of
+        the view's crack mask inside the cells' projected footprint."""
         if images is None:
             return []
         by_index = {r.index: r for r in records}
         out = []
-        f = float(self.cam.intrinsics[0])
         for idx in best[: self.cfg.width_views]:
             rec = by_index[idx]
             got = images(idx)
             if got is None:
                 continue
-            _, mask = got
+            image, mask = got
             T_cam_world = np.linalg.inv(rec.T_world_cam)
             p = self.surface.vertices_world[cells] @ T_cam_world[:3, :3].T + T_cam_world[:3, 3]
             p = p[p[:, 2] > 0.05]
@@ -208,21 +212,15 @@ class RegionMeasurer:
                 continue
             px = self.cam.project(p)
             foot = np.zeros(mask.shape, np.uint8)
-            hull = cv2.convexHull(np.round(px).astype(np.int32).reshape(-1, 1, 2))
-            cv2.fillConvexPoly(foot, hull, 1)
-            foot = cv2.dilate(foot, np.ones((7, 7), np.uint8))
-            crack = (mask & (foot > 0)).astype(np.uint8)
-            if crack.sum() < 3:
-                continue
-            dt = cv2.distanceTransform(crack, cv2.DIST_L2, 3)
-            sk = thin(crack) > 0
-            w_px = np.maximum(2.0 * dt[sk] - 1.0, 1.0)
-            gsd = float(np.median(p[:, 2])) / f
-            out.append((float(w_px.mean() * gsd), float(np.percentile(w_px, 95) * gsd)))
+            for x, y in np.round(px).astype(np.int32):
+                cv2.circle(foot, (int(x), int(y)), self.cfg.crack_footprint_px, 1, -1)
+            w = view_widths(image, mask & (foot > 0), self.cam, rec.T_world_cam, plane, self.cfg.crack_width)
+            if w is not None:
+                out.append(w)
         return out
 
 
-def _max_extent(uv: np.ndarray) -> float:
+def max_extent(uv: np.ndarray) -> float:
     if len(uv) < 2:
         return 0.0
     pts = uv

@@ -11,13 +11,16 @@ from pathlib import Path
 import numpy as np
 
 from flightlog import FlightLog, Trajectory, read_tum
+from registration.align import WorldAlignment, estimate_alignment
 from registration.config import RegistrationConfig
+from registration.depth_steps import DepthStepCollector, DepthStepFinding, EdgeCells, edge_fraction, findings
 from registration.evidence import DetectionEvidence, EvidenceSource, OracleEvidence
-from registration.frames import FrameSource
+from registration.frames import FrameSource, ViewPoints
 from registration.fusion import SurfaceMap, TsdfFusion
 from registration.georef import GeoAnchor, anchor_of
-from registration.measure import DefectMeasurement, RegionMeasurer
+from registration.measure import DefectMeasurement, RegionMeasurer, max_extent
 from registration.regions import group_regions
+from registration.relief import measure_reliefs, plane_of
 from registration.vote import CellVotes, MultiViewVoter, ViewRecord
 
 log = logging.getLogger(__name__)
@@ -29,6 +32,8 @@ class StageTimes:
     fusion_s: float = 0.0
     vote_s: float = 0.0
     measure_s: float = 0.0
+    relief_s: float = 0.0
+    geometric_s: float = 0.0
     frames: int = 0
 
     def per_frame(self) -> dict[str, float]:
@@ -36,7 +41,8 @@ class StageTimes:
         return {
             "depth": self.depth_s / n,
             "fusion": self.fusion_s / n,
-            "defects": (self.vote_s + self.measure_s) / n,
+            "defects": (self.vote_s + self.measure_s + self.relief_s) / n,
+            "geometric": self.geometric_s / n,
         }
 
 
@@ -52,6 +58,10 @@ class RegistrationResult:
     times: StageTimes = field(default_factory=StageTimes)
     log_root: Path | None = None
     skipped_frames: int = 0
+    alignment: WorldAlignment | None = None
+    trajectory_world: Trajectory | None = None  # the trajectory the map was built with (world frame)
+    depth_steps: list[DepthStepFinding] = field(default_factory=list)  # geometric findings
+    edge_cells: EdgeCells | None = None
 
     def cell_probability(self) -> np.ndarray:
         """(N,) voted probability of each cell's decided class (0 where undecided)."""
@@ -106,17 +116,25 @@ def register(
     flight = flight if isinstance(flight, FlightLog) else FlightLog.open(flight)
     traj = traj if isinstance(traj, Trajectory) else read_tum(traj)
     evidence = _evidence(flight, detections, cfg)
-    frames = FrameSource(flight, traj, cfg.depth, cfg.camera, cfg.right_camera, cfg.pose_tolerance_ns)
-    times = StageTimes()
-    with _progress(progress) as bar:
-        surface = _fuse(frames, cfg, times, bar)
-        voter = _vote(frames, surface, evidence, cfg, times, bar)
-        defects, cell_class = _measure(flight, frames, surface, voter, evidence, cfg, times)
     anchor = None
     try:
         anchor = anchor_of(flight, cfg.georef)
     except Exception as exc:  # a log without anchor still gets its map and defects in the world frame
         log.warning("no georeferencing: %s", exc)
+    alignment = estimate_alignment(flight, traj, cfg.align, anchor)
+    if not alignment.georeferenced:
+        anchor = None
+    traj_world = alignment.apply(traj)
+    frames = FrameSource(flight, traj_world, cfg.depth, cfg.camera, cfg.right_camera, cfg.pose_tolerance_ns)
+    times = StageTimes()
+    steps = DepthStepCollector(cfg.geometric, frames.rect.rays_in_rect) if cfg.geometric.enabled else None
+    with _progress(progress) as bar:
+        surface = _fuse(frames, cfg, times, bar, steps)
+        voter = _vote(frames, surface, evidence, cfg, times, bar)
+        defects, cell_class = _measure(flight, frames, surface, voter, evidence, cfg, times)
+        if cfg.relief.enabled:
+            _relief(frames, surface, defects, cfg, times, bar)
+    edge_cells, found_steps = _geometric(surface, defects, steps, cfg, times)
     if anchor is not None:
         for d in defects:
             d.lat_deg, d.lon_deg, d.alt_m = map(float, anchor.to_wgs84(d.centroid_world)[0])
@@ -132,10 +150,16 @@ def register(
         times,
         flight.root,
         len(frames.skipped),
+        alignment,
+        traj_world,
+        found_steps,
+        edge_cells,
     )
 
 
-def _fuse(frames: FrameSource, cfg: RegistrationConfig, times: StageTimes, bar) -> SurfaceMap:
+def _fuse(
+    frames: FrameSource, cfg: RegistrationConfig, times: StageTimes, bar, steps: DepthStepCollector | None
+) -> SurfaceMap:
     fusion = TsdfFusion(cfg.fusion, frames.K_rect, cfg.depth.max_depth_m)
     task = bar.add_task("depth + fusion", total=len(frames))
     t = time.perf_counter()
@@ -145,6 +169,11 @@ def _fuse(frames: FrameSource, cfg: RegistrationConfig, times: StageTimes, bar) 
         fusion.integrate(frame)
         t = time.perf_counter()
         times.fusion_s += t - t1
+        if steps is not None:
+            steps.add(frame)
+            t2 = time.perf_counter()
+            times.geometric_s += t2 - t
+            t = t2
         times.frames += 1
         bar.advance(task)
     t0 = time.perf_counter()
@@ -213,3 +242,61 @@ def _measure(flight, frames: FrameSource, surface: SurfaceMap, voter: MultiViewV
         cell_class[d.cells] = CLASS_ID[d.kind]
     times.measure_s += time.perf_counter() - t0
     return defects, cell_class
+
+
+def _relief(
+    frames: FrameSource,
+    surface: SurfaceMap,
+    defects: list[DefectMeasurement],
+    cfg: RegistrationConfig,
+    times,
+    bar,
+) -> None:
+    """Spall area, depth and volume from the per-view depth maps instead of the fused mesh."""
+    t0 = time.perf_counter()
+    spalls = [d for d in defects if d.kind == "spalling" and d.best_views]
+    if not spalls:
+        return
+    regions = []
+    for d in spalls:
+        plane = plane_of(d.normal_world, d.centroid_world)
+        regions.append((d.id, plane, plane.to_2d(surface.vertices_world[d.cells]), d.best_views))
+    points = ViewPoints(frames, cfg.relief.stereo, cfg.relief.depth_error_model)
+    n_views = len({v for d in spalls for v in d.best_views[: cfg.relief.views]})
+    task = bar.add_task("spall relief from the views", total=n_views)
+    got = measure_reliefs(regions, points, cfg.relief, cfg.fusion.voxel_m, lambda: bar.advance(task))
+    for d in spalls:
+        r = got.get(d.id)
+        if r is None:
+            log.info("spall %s: no relief from the views; mesh measurements kept", d.id)
+            continue
+        plane = plane_of(d.normal_world, d.centroid_world)
+        d.area_m2, d.max_depth_m, d.mean_depth_m, d.volume_m3 = (
+            r.area_m2,
+            r.max_depth_m,
+            r.mean_depth_m,
+            r.volume_m3,
+        )
+        d.centroid_world = plane.to_3d(r.centroid_uv[None])[0]
+        d.outline_world = plane.to_3d(r.outline_uv)
+        d.extent_m = max_extent(r.outline_uv)
+        d.extent_source = "relief"
+    times.relief_s += time.perf_counter() - t0
+
+
+def _geometric(
+    surface: SurfaceMap, defects: list[DefectMeasurement], steps: DepthStepCollector | None, cfg, times
+) -> tuple[EdgeCells | None, list[DepthStepFinding]]:
+    """Depth edges on the map: each spall's confirmed outline share, and the findings of their own."""
+    if steps is None:
+        return None, []
+    t0 = time.perf_counter()
+    g = cfg.geometric
+    edges = steps.cast(surface)
+    edge_xyz = surface.vertices_world[edges.views >= 1]
+    for d in defects:
+        if d.kind == "spalling":
+            d.geometric_edge_fraction = edge_fraction(d.outline_world, edge_xyz, g.confirm_tol_m)
+    found = findings(surface, edges, [d.cells for d in defects], g) if g.findings else []
+    times.geometric_s += time.perf_counter() - t0
+    return edges, found

@@ -28,6 +28,14 @@ def register_cmd(
     out: Annotated[Path, typer.Option("--out", help="output folder")],
     config: Annotated[Path | None, typer.Option("--config", help="registration settings (YAML)")] = None,
     depth: Annotated[str | None, typer.Option("--depth", help="depth source: stereo | groundtruth")] = None,
+    align: Annotated[
+        str | None,
+        typer.Option(
+            "--align",
+            help="world frame: auto (telemetry if the log has it, else the trajectory's frame) | "
+            "telemetry (required) | trajectory (TRAJ is already in world ENU)",
+        ),
+    ] = None,
     no_review: Annotated[bool, typer.Option("--no-review", help="skip the Rerun recording")] = False,
     no_report: Annotated[bool, typer.Option("--no-report", help="skip the HTML report")] = False,
 ) -> None:
@@ -44,7 +52,9 @@ def register_cmd(
         cfg = RegistrationConfig.from_yaml(config) if config else RegistrationConfig()
         if depth:
             cfg.depth.source = depth  # type: ignore[assignment]
-            cfg = RegistrationConfig.model_validate(cfg.model_dump())
+        if align:
+            cfg.align.mode = align  # type: ignore[assignment]
+        cfg = RegistrationConfig.model_validate(cfg.model_dump())
         result = register(logdir, traj, detections, cfg, progress=True)
         files = write_outputs(out, result, {"trajectory": str(traj.resolve())})
     except (LogError, ValueError) as exc:
@@ -73,6 +83,10 @@ def register_cmd(
             str(d.views),
         )
     console.print(table)
+    a = result.alignment
+    if a is not None:
+        sig = "" if a.sigma_yaw_rad is None else f", yaw sigma {a.sigma_yaw_rad * 57.2958:.2f} deg"
+        console.print(f"world frame: {a.source}{sig}; {a.note}")
     for k, p in files.items():
         console.print(f"{k}: {p}")
 

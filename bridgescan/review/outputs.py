@@ -55,9 +55,23 @@ def load_outputs(
     views = pc.point["views"].numpy().reshape(-1) if "views" in pc.point else np.zeros(len(xyz), np.int32)
     log_dir = log_dir or summary.get("log")
     flight = FlightLog.open(log_dir) if log_dir and Path(log_dir).is_dir() else None
-    traj = traj or summary.get("trajectory")
-    trajectory = read_tum(traj) if traj and Path(traj).is_file() else None
+    trajectory = _world_trajectory(folder, summary, traj)
     return RegistrationOutputs(folder, summary, xyz, rgb, cls, views, flight, trajectory)
+
+
+def _world_trajectory(folder: Path, summary: dict, traj: Path | str | None) -> Trajectory | None:
+    """The trajectory in the map's world frame: the given one (or registration.json's) moved by the
+    recorded T_world_vio, else trajectory_world.tum from the output folder."""
+    traj = traj or summary.get("trajectory")
+    if traj and Path(traj).is_file():
+        t = read_tum(traj)
+        align = summary.get("world_alignment") or {}
+        T = np.asarray(align.get("T_world_vio", np.eye(4)), dtype=np.float64)
+        if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+            raise LogError(folder / "registration.json", "world_alignment.T_world_vio is not a 4x4 matrix")
+        return t if np.allclose(T, np.eye(4)) else Trajectory.from_matrices(t.t_ns, T @ t.matrices())
+    world = folder / "trajectory_world.tum"
+    return read_tum(world) if world.is_file() else None
 
 
 def vio_sigma(traj_path: Path | str | None) -> tuple[np.ndarray, np.ndarray] | None:

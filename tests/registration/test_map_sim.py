@@ -1,17 +1,21 @@
-"""End to end on a simulated scan of a pier face (sim/ world with real spall depressions and
-cracks): map, multi-view vote with oracle evidence, measurements against defects_gt.json, and the
-files (PLY, GeoJSON, CSV, Rerun recording, HTML report)."""
+"""End to end on simulated scans of a face of the bridge (sim/ world with real spall depressions
+and cracks; the scan goes where the world has measurable defects): the trajectory in a VIO frame
+tied to the world by the telemetry, map, multi-view vote with oracle evidence, measurements against
+defects_gt.json in the map-relative and the world frame, and the files (PLY, GeoJSON, CSV, Rerun
+recording, HTML report)."""
 
 import importlib.util
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
-from flightlog import FlightLog, LogError, import_open3d
+from flightlog import FlightLog, LogError, Trajectory, import_open3d, read_tum, write_tum
 from registration import RegistrationConfig, evaluate, register, write_outputs
 
 REPO = Path(__file__).resolve().parents[2]
@@ -27,51 +31,93 @@ def _scans():
     return mod
 
 
-@pytest.fixture(scope="module")
-def scan_log(tmp_path_factory):
+# The VIO's frame: gravity-aligned with an arbitrary yaw and origin (vio/initializer.py).
+T_VIO_WORLD = np.eye(4)
+T_VIO_WORLD[:3, :3] = Rotation.from_euler("z", 0.7).as_matrix()
+T_VIO_WORLD[:3, 3] = (-3.0, 5.0, -2.0)
+
+
+def _scan(tmp_path_factory, kind: str, width_m: float, name: str):
+    """A face scan where the world has measurable defects of `kind` (with telemetry), and the ground
+    truth moved into a VIO frame (`vio.tum`)."""
     from sim.world import BridgeWorld, WorldConfig
 
     scans = _scans()
     world = BridgeWorld(WorldConfig())
-    scan = scans.FaceScan((4.781, 10.2, 3.2), (1.0, 0.0, 0.0), 1.4, 1.4)  # pier1's east face
-    return scans.write_scan_log(world, scan, tmp_path_factory.mktemp("scan") / "log")
+    scan, ids = scans.best_face_scan(world.defects_truth(), kind, width_m, 1.4)
+    log_dir, tum = scans.write_scan_log(world, scan, tmp_path_factory.mktemp(name) / "log")
+    gt = read_tum(tum)
+    vio = log_dir / "vio.tum"
+    write_tum(vio, Trajectory.from_matrices(gt.t_ns, T_VIO_WORLD @ gt.matrices()))
+    return log_dir, tum, vio, ids
+
+
+@pytest.fixture(scope="module")
+def scan_log(tmp_path_factory):
+    return _scan(tmp_path_factory, "spalling", 2.0, "spall")
+
+
+@pytest.fixture(scope="module")
+def crack_log(tmp_path_factory):
+    return _scan(tmp_path_factory, "crack", 1.4, "crack")
+
+
+def _gt_config() -> RegistrationConfig:
+    cfg = RegistrationConfig()
+    cfg.depth.source = "groundtruth"
+    return cfg
 
 
 @pytest.mark.slow
 def test_oracle_registration_meets_targets(scan_log, tmp_path):
-    log_dir, tum = scan_log
-    cfg = RegistrationConfig()
-    cfg.depth.source = "groundtruth"
-    cfg.measure.spall_extent = "votes"
-    result = register(log_dir, tum, "oracle", cfg)
+    log_dir, _, vio, _ = scan_log
+    result = register(log_dir, vio, "oracle", _gt_config())
+    # The VIO frame is tied to the world through the telemetry (GPS with a 0.54 m bias, 0.3 m noise).
+    a = result.alignment
+    assert a.source == "telemetry" and a.georeferenced
+    T_true = np.linalg.inv(T_VIO_WORLD)
+    yaw = np.arctan2(a.T_world_vio[1, 0], a.T_world_vio[0, 0])
+    assert abs(yaw - np.arctan2(T_true[1, 0], T_true[0, 0])) < 0.03
+    assert np.linalg.norm(a.T_world_vio[:3, 3] - T_true[:3, 3]) < 1.0
     ev = evaluate(result, FlightLog.open(log_dir).defects_truth())
     s = ev.summary
-    assert s["spalling"]["in_scope"] >= 2 and s["crack"]["in_scope"] >= 1
-    assert s["spalling"]["recall"] >= 0.9 and s["crack"]["recall"] >= 0.9
+    assert ev.frame == "map" and "SE(3)" in s["frames"]["position_error"]
+    assert "telemetry" in s["frames"]["world_position_error"]
+    assert s["spalling"]["in_scope"] >= 1
+    assert s["spalling"]["recall"] >= 0.9
     assert s["false_per_10m2"] <= 1.0
     for m in ev.matches:
         if m.kind == "spalling" and m.found and m.in_scope:
-            assert m.position_error_m <= 0.05
-            assert m.area_rel_error <= 0.06
-            assert m.max_depth_rel_error <= 0.24
-            assert m.volume_rel_error <= 0.19
+            assert m.position_error_m <= 0.05  # map-relative
+            assert 0.05 < m.world_position_error_m < 1.5  # absolute: the GPS bias is in it
+            assert abs(m.area_rel_error) <= 0.06
+            assert abs(m.max_depth_rel_error) <= 0.24
+            assert abs(m.volume_rel_error) <= 0.19
 
-    files = write_outputs(tmp_path / "out", result, {"trajectory": str(tum)})
+    files = write_outputs(tmp_path / "out", result, {"trajectory": str(vio)})
+    summary = json.loads(files["summary"].read_text())
+    assert summary["world_alignment"]["source"] == "telemetry"
+    assert len(summary["world_alignment"]["T_world_vio"]) == 4
+    assert summary["world_alignment"]["sigma_yaw_rad"] > 0
     geo = json.loads(files["geojson"].read_text())
-    assert geo["type"] == "FeatureCollection" and len(geo["features"]) == len(result.defects)
+    assert geo["type"] == "FeatureCollection" and len(geo["features"]) >= len(result.defects)
     for f in geo["features"]:
-        lon, lat = f["geometry"]["coordinates"][0][0][:2]
-        assert abs(lat - 40.8194) < 0.001 and abs(lon + 73.9499) < 0.001
+        if f["properties"]["class"] == "spalling":
+            lon, lat = f["geometry"]["coordinates"][0][0][:2]
+            assert abs(lat - 40.8194) < 0.001 and abs(lon + 73.9499) < 0.001
     pc = import_open3d().t.io.read_point_cloud(str(files["map"]))
     assert len(pc.point.positions) == len(result.surface)
     cls = pc.point["class"].numpy().ravel()
-    assert set(np.unique(cls)) >= {1, 2}
-    assert len(files["csv"].read_text().splitlines()) == len(result.defects) + 1
+    assert 2 in set(np.unique(cls))
+    rows = len(result.defects) + len(result.depth_steps)
+    assert len(files["csv"].read_text().splitlines()) == rows + 1
 
     from bridgescan.report import write_report
     from bridgescan.review import load_outputs, write_recording
 
     outputs = load_outputs(tmp_path / "out")
+    # The review shows the trajectory in the map's world frame, not the VIO's.
+    assert np.allclose(outputs.traj.p_world_body, result.trajectory_world.p_world_body, atol=1e-6)
     rrd = write_recording(outputs)
     verify = subprocess.run(
         [sys.executable, "-m", "rerun", "rrd", "verify", str(rrd)], capture_output=True, text=True
@@ -82,17 +128,49 @@ def test_oracle_registration_meets_targets(scan_log, tmp_path):
 
 
 @pytest.mark.slow
+def test_without_telemetry_the_world_is_the_vio_frame(scan_log, tmp_path):
+    log_dir, _, vio, _ = scan_log
+    bare = tmp_path / "log"
+    shutil.copytree(log_dir, bare, ignore=shutil.ignore_patterns("telemetry", "gimbal0"))
+    result = register(bare, vio, "oracle", _gt_config())
+    assert result.alignment.source == "vio" and result.anchor is None
+    assert "no telemetry" in result.alignment.note
+    assert all(d.lat_deg is None for d in result.defects)
+    ev = evaluate(result, FlightLog.open(bare).defects_truth())
+    assert ev.frame == "map" and ev.summary["spalling"]["recall"] >= 0.9
+    assert ev.summary["spalling"]["position_error_m_max"] <= 0.05  # the map itself is as good
+    assert ev.summary["spalling"]["world_position_error_m_max"] is None
+    assert "not available" in ev.summary["frames"]["world_position_error"]
+    files = write_outputs(tmp_path / "out", result)
+    geo = json.loads(files["geojson"].read_text())
+    assert "not georeferenced" in geo["note"]
+    assert json.loads(files["summary"].read_text())["world_alignment"]["source"] == "vio"
+
+
+@pytest.mark.slow
 def test_stereo_registration_finds_the_defects(scan_log):
-    log_dir, tum = scan_log
-    result = register(log_dir, tum, "oracle", RegistrationConfig())
+    log_dir, _, vio, _ = scan_log
+    result = register(log_dir, vio, "oracle", RegistrationConfig())
     ev = evaluate(result, FlightLog.open(log_dir).defects_truth())
-    assert ev.summary["spalling"]["recall"] >= 0.9 and ev.summary["crack"]["recall"] >= 0.9
+    assert ev.summary["spalling"]["recall"] >= 0.9
     assert ev.summary["false_per_10m2"] <= 1.0
     assert ev.summary["spalling"]["position_error_m_max"] <= 0.05
 
 
+@pytest.mark.slow
+def test_cracks_found_and_measured(crack_log):
+    log_dir, _, vio, _ = crack_log
+    result = register(log_dir, vio, "oracle", _gt_config())
+    ev = evaluate(result, FlightLog.open(log_dir).defects_truth())
+    s = ev.summary
+    assert s["crack"]["in_scope"] >= 1 and s["crack"]["recall"] >= 0.9
+    assert s["false_per_10m2"] <= 1.0
+    assert s["crack"]["position_error_m_max"] <= 0.05
+    assert s["crack"]["length_rel_error_median"] <= 0.15
+
+
 def test_bad_inputs_name_the_file(tmp_path, scan_log):
-    log_dir, tum = scan_log
+    log_dir, tum, _, _ = scan_log
     bad = tmp_path / "detections.jsonl"
     bad.write_text('{"t_ns": 1, "camera": "cam0"}\n{"broken\n')
     with pytest.raises(ValueError, match=r"detections\.jsonl"):

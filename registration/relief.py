@@ -1,0 +1,257 @@
+"""The relief of a defect region from the per-view depth maps: height relative to the surrounding
+surface on a fine raster in the region's plane, the median over many views.
+
+The fused TSDF mesh averages every view into 1 cm voxels within its truncation band, which flattens
+depressions of a few millimetres; here each view's depth points are kept apart. For each view:
+its points near the region go onto the raster of the region's plane (`PlaneFrame`, from the mesh),
+a plane is fitted to that view's own points on the ring around the region (which removes the
+view's pose and depth-scale error relative to the others), and the heights above it are averaged
+per raster cell. Across views each cell takes the median. The spall's extent is the part of the
+raster that lies deeper than a floor below that plane, connected to the region; its area, depth
+and volume follow.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from registration.config import ReliefConfig
+from registration.raster import PlaneFrame
+
+
+@dataclass
+class ReliefMeasurement:
+    area_m2: float
+    max_depth_m: float
+    mean_depth_m: float
+    volume_m3: float
+    views: int  # views that contributed
+    outline_uv: np.ndarray  # (K, 2) extent outline in plane coordinates
+    centroid_uv: np.ndarray  # (2,)
+    coverage: float  # share of the extent's raster cells seen by at least `min_views_per_cell` views
+
+
+class ReliefAccumulator:
+    """Heights of one region from view after view; `measure()` gives the spall's figures."""
+
+    def __init__(self, plane: PlaneFrame, region_uv: np.ndarray, cell_m: float, cfg: ReliefConfig):
+        self.plane, self.cfg = plane, cfg
+        res = cfg.raster_m
+        pad = cfg.ring_outer_m + cfg.search_m + 2 * res
+        self.lo = region_uv.min(axis=0) - pad
+        hi = region_uv.max(axis=0) + pad
+        self.shape = tuple(int(x) for x in np.ceil((hi - self.lo) / res).astype(int)[::-1] + 1)  # (H, W)
+        foot = np.zeros(self.shape, np.uint8)
+        xy = np.rint((region_uv - self.lo) / res).astype(np.int32)
+        r = max(1, round(0.6 * cell_m / res))
+        for x, y in xy:
+            cv2.circle(foot, (int(x), int(y)), r, 1, -1)
+        self.footprint = foot > 0  # the region's voted cells
+        dist_m = cv2.distanceTransform((~self.footprint).astype(np.uint8), cv2.DIST_L2, 5) * res
+        self.dist_m = dist_m
+        self.ring = (dist_m >= cfg.ring_inner_m) & (dist_m <= cfg.ring_outer_m)
+        self.window = dist_m <= cfg.ring_outer_m + cfg.search_m
+        self.layers: list[np.ndarray] = []
+
+    @property
+    def views(self) -> int:
+        return len(self.layers)
+
+    def uv_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        res = self.cfg.raster_m
+        return self.lo, self.lo + (np.asarray(self.shape[::-1]) - 1) * res
+
+    def add_view(self, p_world: np.ndarray) -> bool:
+        """Add one view's points (N, 3, world; any subset of its depth map). False (and nothing added)
+        if the view does not cover enough of the ring to fit its own surface plane."""
+        c = self.cfg
+        p = np.asarray(p_world, np.float64).reshape(-1, 3)
+        h = self.plane.height(p)
+        near = np.abs(h) <= c.max_height_m
+        uv = self.plane.to_2d(p[near])
+        h = h[near]
+        ij = np.rint((uv - self.lo) / c.raster_m).astype(np.int64)
+        H, W = self.shape
+        inside = (ij[:, 0] >= 0) & (ij[:, 0] < W) & (ij[:, 1] >= 0) & (ij[:, 1] < H)
+        flat = ij[inside, 1] * W + ij[inside, 0]
+        h, uv = h[inside], uv[inside]
+        inwin = self.window.ravel()[flat]
+        flat, h, uv = flat[inwin], h[inwin], uv[inwin]
+        if self.ring.ravel()[flat].sum() < c.min_ring_points:
+            return False
+        self.layers.append((flat, h.astype(np.float32), uv.astype(np.float32)))
+        return True
+
+    def _layer(self, flat, h, uv, ring: np.ndarray) -> np.ndarray | None:
+        """One view's heights above its own plane through its ring points (trimmed), per cell."""
+        c = self.cfg
+        H, W = self.shape
+        on_ring = ring.ravel()[flat]
+        if on_ring.sum() < c.min_ring_points:
+            return None
+        A = np.column_stack([uv[on_ring], np.ones(int(on_ring.sum()))]).astype(np.float64)
+        y = h[on_ring].astype(np.float64)
+        keep = np.ones(len(y), bool)
+        coef = np.zeros(3)
+        for _ in range(3):
+            coef = np.linalg.lstsq(A[keep], y[keep], rcond=None)[0]
+            r = y - A @ coef
+            s = 1.4826 * np.median(np.abs(r[keep])) + 1e-5
+            keep = np.abs(r) <= c.ring_trim_sigma * s
+        rel = h - (uv @ coef[:2].astype(np.float32) + np.float32(coef[2]))
+        s = np.bincount(flat, weights=rel, minlength=H * W)
+        n = np.bincount(flat, minlength=H * W)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            layer = (s / n).reshape(H, W).astype(np.float32)
+        layer[n.reshape(H, W) < c.min_points_per_cell] = np.nan
+        return layer
+
+    def height_m(self, ring: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(median height over views (H, W), NaN where unseen; views per cell), each view levelled
+        on `ring` (default: the ring around the region's cells)."""
+        ring = self.ring if ring is None else ring
+        layers = [x for x in (self._layer(*v, ring) for v in self.layers) if x is not None]
+        if not layers:
+            return np.full(self.shape, np.nan, np.float32), np.zeros(self.shape, np.int32)
+        stack = np.stack(layers)
+        count = np.isfinite(stack).sum(axis=0)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN cells
+            med = np.nanmedian(stack, axis=0)
+        med[count < self.cfg.min_views_per_cell] = np.nan
+        return med.astype(np.float32), count
+
+    def _extent(self, h: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """(extent mask, depth below the plane (>= 0)) of the depression that touches the region."""
+        c = self.cfg
+        depth = -_fill_holes(h, np.isfinite(h), c.hole_fill_px)
+        if c.smooth_px > 1:
+            valid = np.isfinite(depth)
+            k = (c.smooth_px, c.smooth_px)
+            num = cv2.blur(np.where(valid, depth, 0).astype(np.float32), k)
+            den = cv2.blur(valid.astype(np.float32), k)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                depth = np.where(valid, num / den, np.nan)
+        deep = (np.nan_to_num(depth, nan=0.0) >= c.floor_m) & (self.dist_m <= c.search_m)
+        _, lab = cv2.connectedComponents(deep.astype(np.uint8), connectivity=8)
+        hit = np.unique(lab[self.footprint & deep])
+        hit = hit[hit > 0]
+        if not len(hit):
+            return None
+        extent = _close(np.isin(lab, hit), c.close_px)
+        return extent, np.clip(np.nan_to_num(depth, nan=0.0), 0.0, None)
+
+    def measure(self) -> ReliefMeasurement | None:
+        """Extent, area, depth and volume of the depression; None if too few views or no depression.
+        The ring is moved out of the depression found and the views levelled again (the voted cells
+        can be smaller than the spall, and a ring inside it would lift the reference plane)."""
+        c = self.cfg
+        if self.views < c.min_views:
+            return None
+        h, count = self.height_m()
+        got = self._extent(h)
+        for _ in range(c.ring_iterations):
+            if got is None:
+                return None
+            outside = cv2.distanceTransform((~(got[0] | self.footprint)).astype(np.uint8), cv2.DIST_L2, 5)
+            ring = (outside * c.raster_m >= c.ring_inner_m) & (outside * c.raster_m <= c.ring_outer_m)
+            ring &= self.window
+            if ring.sum() < 0.3 * self.ring.sum():
+                break  # the depression fills the window: keep the first ring
+            h, count = self.height_m(ring)
+            got = self._extent(h)
+        if got is None:
+            return None
+        extent, d = got
+        cell = c.raster_m**2
+        area = float(extent.sum()) * cell
+        vol = float(d[extent].sum()) * cell
+        ys, xs = np.nonzero(extent)
+        w = d[extent] + 1e-9
+        centroid = self.lo + np.array([np.average(xs, weights=w), np.average(ys, weights=w)]) * c.raster_m
+        cnts, _ = cv2.findContours(extent.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        big = max(cnts, key=cv2.contourArea).reshape(-1, 2)
+        return ReliefMeasurement(
+            area_m2=area,
+            max_depth_m=float(np.percentile(d[extent], c.max_depth_percentile)),
+            mean_depth_m=vol / max(area, 1e-12),
+            volume_m3=vol,
+            views=self.views,
+            outline_uv=self.lo + big.astype(float) * c.raster_m,
+            centroid_uv=centroid,
+            coverage=float(np.mean(count[extent] >= c.min_views_per_cell)),
+        )
+
+
+def _fill_holes(h: np.ndarray, seen: np.ndarray, px: int) -> np.ndarray:
+    if px <= 0 or seen.all():
+        return h
+    k = (2 * px + 1, 2 * px + 1)
+    num = cv2.boxFilter(np.where(seen, h, 0).astype(np.float32), -1, k, normalize=False)
+    den = cv2.boxFilter(seen.astype(np.float32), -1, k, normalize=False)
+    out = h.copy()
+    hole = ~seen & (den > 0)
+    out[hole] = num[hole] / den[hole]
+    return out
+
+
+def _close(mask: np.ndarray, px: int) -> np.ndarray:
+    if px <= 0:
+        return mask
+    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * px + 1, 2 * px + 1))
+    return cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_CLOSE, k) > 0
+
+
+def plane_of(normal_world: np.ndarray, centroid_world: np.ndarray) -> PlaneFrame:
+    """The plane through a point with a normal (a defect's reference surface)."""
+    n = np.asarray(normal_world, float)
+    c = np.asarray(centroid_world, float)
+    return PlaneFrame.from_plane(n, -float(n @ c), c)
+
+
+def _world_box(acc: ReliefAccumulator) -> tuple[np.ndarray, np.ndarray]:
+    lo, hi = acc.uv_bounds()
+    uv = np.array([[lo[0], lo[1]], [hi[0], lo[1]], [lo[0], hi[1]], [hi[0], hi[1]]])
+    corners = acc.plane.to_3d(uv)
+    off = acc.cfg.max_height_m * acc.plane.normal
+    pts = np.concatenate([corners + off, corners - off])
+    return pts.min(axis=0), pts.max(axis=0)
+
+
+def measure_reliefs(
+    regions: list[tuple[str, PlaneFrame, np.ndarray, list[int]]],
+    view_points,
+    cfg: ReliefConfig,
+    cell_m: float,
+    on_view=None,
+) -> dict[str, ReliefMeasurement]:
+    """Relief figures of regions (id, plane, cell positions in the plane (K, 2), view indices best
+    first). `view_points(index) -> (points (N, 3) world, pixels) | None` gives a view's depth; each
+    view is computed once for all regions that use it. `on_view()` is called after each view."""
+    accs = {rid: ReliefAccumulator(plane, uv, cell_m, cfg) for rid, plane, uv, _ in regions}
+    boxes = {rid: _world_box(a) for rid, a in accs.items()}
+    users: dict[int, list[str]] = {}
+    for rid, _, _, views in regions:
+        for v in views[: cfg.views]:
+            users.setdefault(int(v), []).append(rid)
+    for index in sorted(users):
+        got = view_points(index)
+        if got is not None:
+            p = got[0]
+            for rid in users[index]:
+                lo, hi = boxes[rid]
+                inside = np.all((p >= lo) & (p <= hi), axis=1)
+                if inside.any():
+                    accs[rid].add_view(p[inside])
+        if on_view is not None:
+            on_view()
+    out = {}
+    for rid, acc in accs.items():
+        m = acc.measure()
+        if m is not None:
+            out[rid] = m
+    return out
