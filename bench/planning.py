@@ -5,8 +5,10 @@ Rows: the 20 MP inspection camera preset (f = 3648 px) at 0.5, 1 and 2 mm/px, an
 simulator's stereo camera (f = 458 px) at 3 mm/px, the project's default inspection.
 The lawnmower baseline (what a survey tool does without the structure): vertical lawnmowers
 on the four sides of the bridge's bounding box and one horizontal lawnmower under the deck
-with the gimbal up, at the same standoff, overlaps and speeds, straight connections, no
-clearance checks (its violations are counted).
+with the gimbal up, at the same standoff, overlaps and speeds, its lines spaced by the same
+sharp footprint as the planner's (the part of each image at or below the GSD through the lens
+distortion, flight/camera.py), straight connections, no clearance checks (its violations are
+counted).
 
     python bench/planning.py [--structure FILE] [--gsd 0.5 1 2]
 """
@@ -78,7 +80,7 @@ def lawnmower(
     pc = cfg.planner
     d = ctx.standoff_m
     lo, hi = structure.bounds()
-    fw, fh = camera.footprint_m(d)
+    fw, fh = ctx.sharp_footprint_m
     trig_wall = max(fw * (1 - pc.front_overlap), camera.min_trigger_interval_s * pc.inspection_speed_m_s)
     trig_up = max(fh * (1 - pc.front_overlap), camera.min_trigger_interval_s * pc.inspection_speed_m_s)
     passes: list[Pass] = []

@@ -15,8 +15,9 @@ Presets (`planner: {preset: demo}`, `bridgescan plan --preset demo`; fields give
 preset override it):
 
 - `full` (the default): every surface of the structure.
-- `demo`: the end-to-end demo's short flight (110 s take-off to landing in the SITL on the sim's
-  default bridge, 90 m): the four faces of pier1 between 0.6 and 2.6 m up, in three
+- `demo`: the end-to-end demo's short flight (in the SITL on the sim's default bridge: 103 s
+  armed, 99 s airborne, 92 m flown, 2240 stereo pairs at 20 Hz; `bridgescan simulate --preset
+  demo`): the four faces of pier1 between 0.6 and 2.6 m up, in three
   structure-scan loops at 1.5 m/s, and the first loop flown again at the end, so the flight sees
   its start again and loop closure has something to close (each loop also comes back round
   to where it began, 0.7 m lower). An underside pass does not fit in that time: the cap's

@@ -86,3 +86,14 @@ def test_an_existing_log_is_not_overwritten(simulated):
     result = CliRunner().invoke(app, ["simulate", "--out", str(out), "--no-images"])
     assert result.exit_code == 2 and "already holds a flight log" in result.output
     assert (out / "mav0" / "imu0" / "data.csv").stat().st_size == before
+
+
+def test_simulate_inspection_raises_a_clear_error_on_bad_input(tmp_path):
+    from sim.inspection import SimulateError, simulate_inspection
+
+    with pytest.raises(SimulateError, match="camera_scale") as err:
+        simulate_inspection(tmp_path / "log", camera_scale=0.0, progress=False)
+    assert err.value.bad_input and err.value.log_dir is None
+    with pytest.raises(SimulateError, match="faces: 'roof' matches no face") as err:
+        simulate_inspection(tmp_path / "log", faces=["roof"], images=False, progress=False)
+    assert err.value.bad_input and not (tmp_path / "log" / "mav0").exists()
