@@ -8,5 +8,6 @@ COMMAND_MODULES = (
     "deepinspect_cmds",  # dataset ..., train, evaluate, detect
     "calibrate_cmds",  # calibrate ...
     "registration_cmds",  # register, review, report
-    "pipeline_cmds",  # demo, process, config
+    "pipeline_cmds",  # process, config
+    "demo_cmds",  # demo
 )

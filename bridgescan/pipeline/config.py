@@ -29,16 +29,23 @@ def _slam_config() -> Any:
     return SlamConfig()
 
 
+# Detection and registration use every n-th stereo frame: at 20 Hz and inspection speeds (<= 1 m/s)
+# neighbouring frames are near duplicates, and a place on the surface is still seen in many views
+# (the vote averages them). Both stages take the same frames, so every registered view has its windows.
+FRAME_STEP = 4
+
+
 def _detect_config() -> Any:
     from deepinspect.config import DetectConfig
 
-    return DetectConfig()
+    return DetectConfig(frame_step=FRAME_STEP)
 
 
 def _registration_config() -> Any:
     from registration import RegistrationConfig
 
-    return RegistrationConfig()
+    cfg = RegistrationConfig()
+    return cfg.model_copy(update={"depth": cfg.depth.model_copy(update={"frame_step": FRAME_STEP})})
 
 
 def _flight_config() -> Any:
@@ -92,10 +99,13 @@ class PipelineConfig(BaseModel):
                 f"{source}: unknown section(s) {sorted(unknown)}; known: {sorted(cls.model_fields)}"
             )
         values: dict[str, Any] = {}
+        defaults = cls()
         for key, value in data.items():
             if key in models:
-                try:
-                    values[key] = models[key].model_validate(value or {})
+                if value is not None and not isinstance(value, dict):
+                    raise ValueError(f"{source}: section '{key}' must be a mapping")
+                try:  # the file's fields over the pipeline's defaults for that section
+                    values[key] = models[key].model_validate(_merged(defaults.section(key), value or {}))
                 except ValidationError as exc:
                     raise ValueError(f"{source}: section '{key}': {exc}") from exc
             else:
@@ -133,6 +143,14 @@ class PipelineConfig(BaseModel):
     def section(self, key: str) -> dict:
         """One section as plain data (for stage fingerprints)."""
         return self.to_dict()[key]
+
+
+def _merged(base: dict, over: dict) -> dict:
+    """`over` on top of `base`, recursively for nested mappings."""
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = _merged(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
 
 
 def _plain(value: Any) -> Any:

@@ -42,6 +42,10 @@ class Outputs:
         return self.root / "detections.jsonl"
 
     @property
+    def detect_summary(self) -> Path:
+        return self.root / "detect_summary.json"
+
+    @property
     def registration(self) -> Path:
         return self.root / "registration.json"
 
@@ -116,7 +120,7 @@ def build_stages(log_dir: Path, out: Outputs, cfg: PipelineConfig) -> list[Stage
             "detect",
             lambda: _run_detect(log_dir, out, cfg, model),
             [log_dir, *([model] if model else [])],
-            [out.detections],
+            [out.detections, out.detect_summary],
             cfg.section("detect") | {"model": str(model)},
             "sliding-window defect classification",
         ),
@@ -215,6 +219,15 @@ def _run_detect(log_dir: Path, out: Outputs, cfg: PipelineConfig, model: Path | 
     from deepinspect.detect import detect_log
 
     summary = detect_log(log_dir, out.detections, model, cfg.detect)
+    doc = {
+        "model": summary.model,
+        "frames": summary.frames,
+        "windows": summary.windows,
+        "defect_windows": summary.defect_windows,
+        "depth_mode": summary.depth_mode,
+        "skipped": summary.skipped,
+    }
+    out.detect_summary.write_text(json.dumps(doc, indent=1))
     log.info(
         "detect: %s; %d frames, %d defect windows", summary.model, summary.frames, summary.defect_windows
     )

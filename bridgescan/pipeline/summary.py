@@ -8,6 +8,7 @@ from pathlib import Path
 
 from rich.table import Table
 
+from bridgescan.pipeline.demo import DemoResult, read_coverage, read_detect_summary
 from bridgescan.pipeline.stages import StageResult
 
 
@@ -68,4 +69,22 @@ def results_table(evaluation: Path, registration: Path) -> Table | None:
                 f"ATE {name.upper()}",
                 f"{e['ape_rmse_m']:.3f} m ({e['ape_rmse_pct']:.2f} % of {e['distance_m']:.0f} m)",
             )
+    return table
+
+
+def demo_table(result: DemoResult) -> Table:
+    """The simulated flight: coverage of the planned surfaces, frames, and the classifier used."""
+    table = Table(title="demo flight")
+    table.add_column("what")
+    table.add_column("value", justify="right")
+    cov = read_coverage(result.plan_dir)
+    if cov is not None:
+        table.add_row(
+            "coverage of the planned surfaces",
+            f"{_pct(cov.share)} of {cov.target_m2:.0f} m² ({cov.surfaces} faces)",
+        )
+    det = read_detect_summary(result.out)
+    if det:
+        table.add_row("frames classified", str(det.get("frames", "-")))
+        table.add_row("classifier", str(det.get("model", "-")))
     return table
