@@ -43,11 +43,9 @@ def demo_cmd(
 
     from bridgescan.pipeline.config import PipelineConfig
     from bridgescan.pipeline.demo import DEMO_TIME_BUDGET_S, DemoSettings, run_demo
-    from bridgescan.pipeline.logs import run_logging
+    from bridgescan.pipeline.logs import resumable_run
     from bridgescan.pipeline.process import Outputs
-    from bridgescan.pipeline.stages import StageError
     from bridgescan.pipeline.summary import demo_table, results_table, stage_table
-    from flightlog import LogError
 
     console = Console()
     try:
@@ -58,24 +56,15 @@ def demo_cmd(
     settings = DemoSettings(seed, preset, camera_scale, tuple(elements or ()), tuple(faces or ()))
     outputs = Outputs(out)
     t0 = time.perf_counter()
-    with run_logging(outputs.log_file) as log:
-        try:
-            result = run_demo(
-                out,
-                settings,
-                cfg,
-                force=tuple(force or ()),
-                on_event=lambda m: console.print(m, markup=False, highlight=False),
-                console=console,
-            )
-        except (StageError, LogError) as exc:
-            log.error("%s", exc)
-            console.print(f"[red]error:[/red] {exc}")
-            console.print(f"earlier stages' outputs are kept in {out}; rerun to resume")
-            raise typer.Exit(1) from exc
-        except KeyboardInterrupt:
-            console.print(f"interrupted: finished stages are kept in {out}; rerun to resume")
-            raise typer.Exit(130) from None
+    with resumable_run(outputs.log_file, console, out):
+        result = run_demo(
+            out,
+            settings,
+            cfg,
+            force=tuple(force or ()),
+            on_event=lambda m: console.print(m, markup=False, highlight=False),
+            console=console,
+        )
     wall_s = time.perf_counter() - t0
     console.print(stage_table(result.stages))
     console.print(demo_table(result))

@@ -39,11 +39,9 @@ def process_cmd(
     from rich.console import Console
 
     from bridgescan.pipeline.config import PipelineConfig
-    from bridgescan.pipeline.logs import run_logging
+    from bridgescan.pipeline.logs import resumable_run
     from bridgescan.pipeline.process import Outputs, process
-    from bridgescan.pipeline.stages import StageError
     from bridgescan.pipeline.summary import results_table, stage_table
-    from flightlog import LogError
 
     console = Console()
     try:
@@ -54,23 +52,14 @@ def process_cmd(
     if model is not None:
         cfg.model = model
     outputs = Outputs(out)
-    with run_logging(outputs.log_file) as log:
-        try:
-            results = process(
-                logdir,
-                out,
-                cfg,
-                force=tuple(force or ()),
-                on_event=lambda m: console.print(m, markup=False, highlight=False),
-            )
-        except (StageError, LogError) as exc:
-            log.error("%s", exc)
-            console.print(f"[red]error:[/red] {exc}")
-            console.print(f"earlier stages' outputs are kept in {out}; rerun to resume")
-            raise typer.Exit(1) from exc
-        except KeyboardInterrupt:
-            console.print(f"interrupted: finished stages are kept in {out}; rerun to resume")
-            raise typer.Exit(130) from None
+    with resumable_run(outputs.log_file, console, out):
+        results = process(
+            logdir,
+            out,
+            cfg,
+            force=tuple(force or ()),
+            on_event=lambda m: console.print(m, markup=False, highlight=False),
+        )
     console.print(stage_table(results))
     table = results_table(outputs.evaluation, outputs.registration)
     if table is not None:
