@@ -216,3 +216,20 @@ def write_scan_log(
     tum = out / "groundtruth.tum"
     write_tum(tum, traj)
     return out, tum
+
+
+def small_outputs(out: Path, seed: int = 0) -> Path:
+    """A registration output folder of a three-frame scan of a spall (ground-truth depth, oracle
+    evidence) in `out`/outputs, its log in `out`/log: input for the review and report tests."""
+    from registration import RegistrationConfig, register, write_outputs
+    from sim.world import BridgeWorld, WorldConfig
+
+    world = BridgeWorld(WorldConfig.for_seed(seed))
+    scan, _ = best_face_scan(world.defects_truth(), "spalling", 0.5, 0.3)
+    log_dir, tum = write_scan_log(world, scan, Path(out) / "log", seed=seed)
+    cfg = RegistrationConfig()
+    cfg.depth.source = "groundtruth"
+    cfg.align.mode = "trajectory"  # too short for the telemetry; the ground truth is in the world
+    result = register(log_dir, tum, "oracle", cfg)
+    write_outputs(Path(out) / "outputs", result, {"trajectory": str(tum)})
+    return Path(out) / "outputs"

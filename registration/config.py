@@ -151,7 +151,8 @@ class GeometricConfig(_Model):
     findings: bool = True  # report depth steps the classifier did not mark as their own findings
     frame_step: int = Field(2, ge=1)
     max_step_m: float = Field(0.1, gt=0.0)  # larger steps are occluding boundaries, not offsets
-    min_views: int = Field(2, ge=1)  # a finding's cells carry edges in at least this many views
+    min_views: int = Field(2, ge=1)  # a finding's cells carry edges in at least this many views ...
+    min_view_fraction: float = Field(0.5, ge=0.0, le=1.0)  # ... and in this share of those that saw them
     near_defect_m: float = Field(0.04, ge=0.0)  # edges this close to a classified defect confirm it
     merge_gap_m: float = Field(0.025, gt=0.0)
     min_finding_length_m: float = Field(0.05, ge=0.0)

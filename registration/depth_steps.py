@@ -120,11 +120,21 @@ def edge_fraction(
 
 
 def findings(
-    surface: SurfaceMap, edges: EdgeCells, defect_cells: list[np.ndarray], cfg: GeometricConfig
+    surface: SurfaceMap,
+    edges: EdgeCells,
+    defect_cells: list[np.ndarray],
+    cfg: GeometricConfig,
+    seen_views: np.ndarray | None = None,
 ) -> list[DepthStepFinding]:
-    """Clusters of depth-step cells (seen in `min_views` views) that are not near a classified defect."""
+    """Clusters of depth-step cells that are not near a classified defect. A cell counts when edges
+    fell on it in `min_views` views and in `min_view_fraction` of the detector's views that saw it
+    (`seen_views`: views of every fused frame per cell; the detector ran on every `frame_step`-th):
+    stereo noise makes steps that come and go between views, a real offset stays."""
     v = surface.vertices_world
-    ids = np.nonzero(edges.views >= cfg.min_views)[0]
+    need = np.full(len(v), float(cfg.min_views))
+    if seen_views is not None:
+        need = np.maximum(need, cfg.min_view_fraction * np.asarray(seen_views, float) / cfg.frame_step)
+    ids = np.nonzero(edges.views >= need)[0]
     if not len(ids):
         return []
     if defect_cells:

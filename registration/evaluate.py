@@ -69,6 +69,8 @@ class Evaluation:
     frame: str = "world"  # where matching and `position_error_m` were taken: "map" or "world"
     T_true_world: np.ndarray | None = None  # the SE(3) alignment of the map frame
     world_frame: str = "world"  # the registration's world: telemetry, trajectory or vio
+    depth_steps_true: list[str] = field(default_factory=list)  # geometric findings on a true defect
+    depth_steps_false: list[str] = field(default_factory=list)  # ... and the others
 
 
 def map_alignment(traj_world: Trajectory, groundtruth: Trajectory) -> np.ndarray | None:
@@ -190,6 +192,7 @@ def evaluate(
         matches.append(m)
     false = [r.id for r in result.defects if r.id not in matched_regions]
     ev = Evaluation(matches, false, s.area_m2, frame=frame, T_true_world=T, world_frame=world_source)
+    ev.depth_steps_true, ev.depth_steps_false = _depth_steps(result, truth, M, cfg)
     ev.summary = summarize(ev)
     return ev
 
@@ -197,6 +200,17 @@ def evaluate(
 def _stat(vals: list, fn) -> float | None:
     v = [x for x in vals if x is not None]
     return float(fn(v)) if v else None
+
+
+def _depth_steps(result: RegistrationResult, truth: DefectsTruth, M: np.ndarray, cfg: EvaluationConfig):
+    """Geometric findings with half their cells within `near_m` of a true defect (any size: a finding
+    is what the classifier did not mark), and the others."""
+    good, bad = [], []
+    for g in result.depth_steps:
+        xyz = _moved(M, result.surface.vertices_world[g.cells])
+        hit = any(_near_fraction(xyz, d, cfg.near_m) >= 0.5 for d in truth.defects)
+        (good if hit else bad).append(g.id)
+    return good, bad
 
 
 def _abs_median(vals: list) -> float | None:
@@ -222,6 +236,11 @@ def summarize(ev: Evaluation) -> dict:
         "surface_area_m2": ev.surface_area_m2,
         "false_regions": len(ev.false_regions),
         "false_per_10m2": 10.0 * len(ev.false_regions) / max(ev.surface_area_m2, 1e-9),
+        "depth_steps": {
+            "on_defects": len(ev.depth_steps_true),
+            "false": len(ev.depth_steps_false),
+            "false_per_10m2": 10.0 * len(ev.depth_steps_false) / max(ev.surface_area_m2, 1e-9),
+        },
     }
     for kind in ("spalling", "crack"):
         scope = [m for m in ev.matches if m.kind == kind and m.in_scope]

@@ -134,7 +134,7 @@ def register(
         defects, cell_class = _measure(flight, frames, surface, voter, evidence, cfg, times)
         if cfg.relief.enabled:
             _relief(frames, surface, defects, cfg, times, bar)
-    edge_cells, found_steps = _geometric(surface, defects, steps, cfg, times)
+    edge_cells, found_steps = _geometric(surface, defects, steps, cfg, times, voter.votes.views)
     if anchor is not None:
         for d in defects:
             d.lat_deg, d.lon_deg, d.alt_m = map(float, anchor.to_wgs84(d.centroid_world)[0])
@@ -285,7 +285,12 @@ def _relief(
 
 
 def _geometric(
-    surface: SurfaceMap, defects: list[DefectMeasurement], steps: DepthStepCollector | None, cfg, times
+    surface: SurfaceMap,
+    defects: list[DefectMeasurement],
+    steps: DepthStepCollector | None,
+    cfg,
+    times,
+    seen_views: np.ndarray,
 ) -> tuple[EdgeCells | None, list[DepthStepFinding]]:
     """Depth edges on the map: each spall's confirmed outline share, and the findings of their own."""
     if steps is None:
@@ -297,6 +302,6 @@ def _geometric(
     for d in defects:
         if d.kind == "spalling":
             d.geometric_edge_fraction = edge_fraction(d.outline_world, edge_xyz, g.confirm_tol_m)
-    found = findings(surface, edges, [d.cells for d in defects], g) if g.findings else []
+    found = findings(surface, edges, [d.cells for d in defects], g, seen_views) if g.findings else []
     times.geometric_s += time.perf_counter() - t0
     return edges, found

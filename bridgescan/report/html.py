@@ -146,6 +146,40 @@ def _plots(o: RegistrationOutputs) -> list[tuple[str, str]]:
     return out
 
 
+def _world_frame(a: dict | None) -> str:
+    """How the map's world frame was tied to local ENU (registration.json `world_alignment`)."""
+    if not a:
+        return "as given by the trajectory"
+    if a.get("source") == "telemetry":
+        sig = a.get("sigma_xyz_m") or [None] * 3
+        sy = a.get("sigma_yaw_rad")
+        return html.escape(
+            f"from telemetry ({a.get('dof')} DoF, yaw from {a.get('yaw_source')}): yaw sigma "
+            f"{_fmt(sy, 57.29578, 2)} deg, position sigma "
+            f"{' / '.join(_fmt(x, 1, 2) for x in sig)} m (E/N/U), "
+            f"residual RMS {_fmt(a.get('rms_m'), 1, 2)} m; "
+            f"{a.get('note', '')}"
+        )
+    return html.escape(f"{a.get('source')}: {a.get('note', '')}")
+
+
+def _steps_table(steps: list[dict]) -> str:
+    """Depth steps the geometric detector found away from the classified defects."""
+    if not steps:
+        return ""
+    rows = "".join(
+        f"<tr><td>{html.escape(g['id'])}</td><td>{_fmt(g.get('step_m'), 1e3)}</td>"
+        f"<td>{_fmt(g.get('length_m'), 100)}</td><td>{g.get('views')}</td>"
+        f"<td>{', '.join(f'{x:.2f}' for x in g['centroid_world_m'])}</td></tr>"
+        for g in steps
+    )
+    return (
+        "<h2>Depth steps (geometric detector, not classified)</h2><table><tr><th>id</th>"
+        "<th>step (mm)</th><th>length (cm)</th><th>views</th><th>position (ENU, m)</th></tr>"
+        f"{rows}</table>"
+    )
+
+
 def write_report(o: RegistrationOutputs, path: Path | str | None = None) -> Path:
     """Write OUT/report.html (or `path`)."""
     path = Path(path) if path else o.folder / "report.html"
@@ -183,6 +217,7 @@ def write_report(o: RegistrationOutputs, path: Path | str | None = None) -> Path
 <li>defects: {n_sp} spalling, {n_cr} cracks</li>
 <li>geodetic anchor: {_fmt(anchor.get("lat_deg"), 1, 7)}, {_fmt(anchor.get("lon_deg"), 1, 7)},
 {_fmt(anchor.get("alt_m"), 1, 1)} m ({html.escape(str(anchor.get("source")))})</li>
+<li>world frame: {_world_frame(s.get("world_alignment"))}</li>
 <li>time per frame: depth {times.get("depth", 0):.2f} s, fusion {times.get("fusion", 0):.2f} s,
 defects {times.get("defects", 0):.2f} s</li></ul>
 <h2>Defects</h2>
@@ -190,6 +225,7 @@ defects {times.get("defects", 0):.2f} s</li></ul>
 <th>depth max / mean (mm)</th><th>volume (cm³)</th><th>length (m)</th><th>width max / mean (mm)</th>
 <th>confidence</th><th>views</th><th>GSD (mm/px)</th><th>best view</th></tr>
 {"".join(rows)}</table>
+{_steps_table(s.get("depth_steps") or [])}
 <h2>Plots</h2>{plots}
 <p>Files: map.ply, defects.geojson, defects.csv, inspection.rrd
 (open with <code>bridgescan review</code>).</p>

@@ -132,7 +132,9 @@ def test_without_telemetry_the_world_is_the_vio_frame(scan_log, tmp_path):
     log_dir, _, vio, _ = scan_log
     bare = tmp_path / "log"
     shutil.copytree(log_dir, bare, ignore=shutil.ignore_patterns("telemetry", "gimbal0"))
-    result = register(bare, vio, "oracle", _gt_config())
+    cfg = _gt_config()
+    cfg.geometric.enabled = False  # not what this test is about
+    result = register(bare, vio, "oracle", cfg)
     assert result.alignment.source == "vio" and result.anchor is None
     assert "no telemetry" in result.alignment.note
     assert all(d.lat_deg is None for d in result.defects)
@@ -148,6 +150,35 @@ def test_without_telemetry_the_world_is_the_vio_frame(scan_log, tmp_path):
 
 
 @pytest.mark.slow
+def test_geometric_detector_finds_spalls_the_classifier_misses(scan_log, tmp_path):
+    """The same scan with the spalls' labels erased (a classifier that cannot see them): the depth
+    steps of their rims are reported as findings of their own; off, nothing is."""
+    import cv2
+
+    log_dir, _, vio, _ = scan_log
+    blind = tmp_path / "log"
+    shutil.copytree(log_dir, blind)
+    for png in (blind / "mav0").glob("label*/data/*.png"):
+        lab = cv2.imread(str(png), cv2.IMREAD_UNCHANGED)
+        lab[lab == 2] = 0
+        cv2.imwrite(str(png), lab)
+    truth = FlightLog.open(blind).defects_truth()
+    cfg = _gt_config()
+    result = register(blind, vio, "oracle", cfg)
+    assert not [d for d in result.defects if d.kind == "spalling"]
+    ev = evaluate(result, truth)
+    assert len(ev.depth_steps_true) >= 1 and not ev.depth_steps_false
+    for g in result.depth_steps:
+        assert 0.006 <= g.step_m <= cfg.geometric.max_step_m and g.length_m >= 0.05
+    files = write_outputs(tmp_path / "out", result)
+    kinds = [f["properties"]["class"] for f in json.loads(files["geojson"].read_text())["features"]]
+    assert kinds.count("depth_step") == len(result.depth_steps)
+    cfg.geometric.enabled = False
+    off = register(blind, vio, "oracle", cfg)
+    assert off.depth_steps == [] and off.edge_cells is None
+
+
+@pytest.mark.slow
 def test_stereo_registration_finds_the_defects(scan_log):
     log_dir, _, vio, _ = scan_log
     result = register(log_dir, vio, "oracle", RegistrationConfig())
@@ -155,6 +186,7 @@ def test_stereo_registration_finds_the_defects(scan_log):
     assert ev.summary["spalling"]["recall"] >= 0.9
     assert ev.summary["false_per_10m2"] <= 1.0
     assert ev.summary["spalling"]["position_error_m_max"] <= 0.05
+    assert ev.summary["depth_steps"]["false_per_10m2"] <= 2.0
 
 
 @pytest.mark.slow
@@ -167,6 +199,19 @@ def test_cracks_found_and_measured(crack_log):
     assert s["false_per_10m2"] <= 1.0
     assert s["crack"]["position_error_m_max"] <= 0.05
     assert s["crack"]["length_rel_error_median"] <= 0.15
+    # Width: the sub-pixel profile estimate against the binary one (one-pixel floor: 3.3 mm here).
+    assert all(d.width_method in ("profile", "mixed") for d in result.defects if d.kind == "crack")
+    cfg = _gt_config()
+    cfg.measure.crack_width.method = "binary"
+    cfg.geometric.enabled = False
+    binary = evaluate(register(log_dir, vio, "oracle", cfg), FlightLog.open(log_dir).defects_truth())
+
+    def width_err(e):
+        return np.median(
+            [abs(m.width_error_m) for m in e.matches if m.in_scope and m.width_error_m is not None]
+        )
+
+    assert width_err(ev) < width_err(binary)
 
 
 def test_bad_inputs_name_the_file(tmp_path, scan_log):

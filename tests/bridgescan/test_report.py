@@ -1,0 +1,60 @@
+"""The HTML report (bridgescan/report) from a real output folder (a three-frame simulated scan of
+a spall): summary, world frame, the defect table with crops from the best views, plots; a missing
+input gives an error naming it."""
+
+import importlib.util
+import re
+import sys
+from pathlib import Path
+
+import pytest
+
+from flightlog import LogError
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def outputs_dir(tmp_path_factory):
+    spec = importlib.util.spec_from_file_location(
+        "registration_scans", REPO / "bench" / "registration_scans.py"
+    )
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules["registration_scans"] = mod
+    spec.loader.exec_module(mod)
+    return mod.small_outputs(tmp_path_factory.mktemp("report"))
+
+
+def test_report_has_the_defect_table_and_images(outputs_dir):
+    from bridgescan.report import crop_of, write_report
+    from bridgescan.review import load_outputs
+
+    o = load_outputs(outputs_dir)
+    html = write_report(o).read_text()
+    assert html.startswith("<!DOCTYPE html>")
+    for d in o.defects:
+        assert f"<td>{d['id']}</td><td>{d['class']}</td>" in html
+        crop = crop_of(o, d)
+        assert crop is not None and crop.shape[0] >= 8 and crop.shape[1] >= 8
+    assert "world frame: trajectory" in html
+    # one crop per defect and the plots (trajectory, coverage, measurements)
+    assert len(re.findall(r"data:image/png;base64,", html)) >= len(o.defects) + 3
+    assert 'class="crop"' in html
+
+
+def test_report_without_the_log_still_writes(outputs_dir, tmp_path):
+    """Without the flight log the crops are left out (marked), the rest is written."""
+    from bridgescan.report import write_report
+    from bridgescan.review import load_outputs
+
+    o = load_outputs(outputs_dir)
+    o.log = None
+    html = write_report(o, tmp_path / "r.html").read_text()
+    assert 'class="crop"' not in html and "<td>–</td></tr>" in html
+
+
+def test_missing_output_folder_is_named(tmp_path):
+    from bridgescan.review import load_outputs
+
+    with pytest.raises(LogError, match=r"registration\.json"):
+        load_outputs(tmp_path / "nowhere")
