@@ -66,7 +66,7 @@ def test_noiseless_imu_integrates_to_the_logged_ground_truth(world, tmp_path, ph
 
 
 def test_recorded_flight_log_reads_back(world, tmp_path):
-    f = next(x for x in world.faces if x.name == "pier1/-y")
+    f = next(x for x in world.faces if x.name == "pier1/-x")  # its widest face: the pier fills the view
     traj = ScriptedTrajectory.facing(f.to_world(np.array(f.size_u_m / 2), np.array(2.5)), f.normal, 1.8)
     plan = {"fileType": "Plan", "version": 1, "mission": {"items": []}}
     with FlightRecorder(world, tmp_path / "log", RecorderConfig(seed=2), mission_plan=plan) as rec:
