@@ -1,16 +1,25 @@
-"""Registration benchmark: the issue's figures on seeded simulated face scans.
+"""Registration benchmark: the issue's figures on seeded simulated scans, or on a flown log.
 
-    python bench/registration.py --seeds 0 1 --out /tmp/bench_reg
+    python -P bench/registration.py --seeds 0 1 2 --out /tmp/bench_reg
+    python -P bench/registration.py --log LOG --traj traj_slam.tum --frame-step 5 --out /tmp/bench_reg
 
-For each seed and each configuration (ground-truth depth, the oracle's upper bound; stereo depth,
-the real path) it prints recall, false regions per 10 m^2, position / area / depth / volume errors,
-map accuracy (RMS distance of map vertices to the world's true mesh) and seconds per frame for
-depth, fusion and defect registration. The ground-truth-depth row is the baseline of the same run.
+Per world seed, two face scans are rendered where that world has measurable spalls and cracks
+(bench/registration_scans.py, with the autopilot's telemetry), and the ground truth is moved into a
+VIO-like frame (seeded yaw and offset) so the world alignment is exercised. Each configuration runs
+on the same logs: ground-truth depth (`gt`, the baseline of the same run), stereo with measurements
+from the fused mesh (`stereo`), and stereo with spall relief from the per-view depth (`relief`).
+Printed: recall, false regions and false geometric findings per 10 m^2, position error in the
+map-relative frame (SE(3) to the ground truth) and in the world frame (through the telemetry),
+area / max depth / volume errors (median of magnitudes, and signed median), crack length and width
+errors, map accuracy (RMS distance of the map, moved into the true frame, to the world's mesh), and
+seconds per frame of depth, fusion, defect registration and the geometric detector. A PNG of the
+errors per configuration and a JSON of every row are written to --out.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
@@ -28,99 +37,219 @@ _spec = importlib.util.spec_from_file_location("registration_scans", _HERE / "re
 _scans = importlib.util.module_from_spec(_spec)
 sys.modules["registration_scans"] = _scans  # dataclasses look their module up
 _spec.loader.exec_module(_scans)
-FaceScan, write_scan_log = _scans.FaceScan, _scans.write_scan_log
+
+CONFIGS = ("gt", "stereo", "relief")
 
 
-def map_rms_m(result, world) -> float:
-    """RMS distance of the map's vertices to the simulated world's mesh."""
+def map_rms_m(result, world, T_true_world: np.ndarray | None) -> float:
+    """RMS distance of the map's vertices (moved into the true frame) to the simulated world's mesh."""
     from flightlog import import_open3d
 
     o3d = import_open3d()
-    d = world.scene.compute_distance(
-        o3d.core.Tensor(result.surface.vertices_world.astype(np.float32))
-    ).numpy()
+    v = result.surface.vertices_world
+    if T_true_world is not None:
+        v = v @ T_true_world[:3, :3].T + T_true_world[:3, 3]
+    d = world.scene.compute_distance(o3d.core.Tensor(v.astype(np.float32))).numpy()
     return float(np.sqrt(np.mean(d**2)))
+
+
+def config(name: str, frame_step: int = 1):
+    from registration import RegistrationConfig
+
+    cfg = RegistrationConfig()
+    cfg.depth.frame_step = frame_step
+    cfg.depth.source = "groundtruth" if name == "gt" else "stereo"
+    cfg.relief.enabled = name == "relief"
+    return cfg
+
+
+def vio_frame_log(log_dir: Path, seed: int) -> Path:
+    """vio.tum beside the log's groundtruth.tum: the ground truth in a frame of seeded yaw and offset."""
+    from scipy.spatial.transform import Rotation
+
+    from flightlog import Trajectory, read_tum, write_tum
+
+    rng = np.random.default_rng(100 + seed)
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_euler("z", rng.uniform(-np.pi, np.pi)).as_matrix()
+    T[:3, 3] = rng.uniform(-5.0, 5.0, 3)
+    gt = read_tum(log_dir / "groundtruth.tum")
+    out = log_dir / "vio.tum"
+    write_tum(out, Trajectory.from_matrices(gt.t_ns, T @ gt.matrices()))
+    return out
+
+
+def row(label: str, name: str, result, ev, world) -> dict:
+    s = ev.summary
+    t = result.times.per_frame()
+    width = [abs(m.width_error_m) for m in ev.matches if m.in_scope and m.width_error_m is not None]
+    try:
+        rms = map_rms_m(result, world, ev.T_true_world) if world is not None else None
+    except Exception:  # a log whose world is not rebuildable
+        rms = None
+    return {
+        "run": label,
+        "config": name,
+        "spall_recall": s["spalling"]["recall"],
+        "crack_recall": s["crack"]["recall"],
+        "false_per_10m2": s["false_per_10m2"],
+        "steps_false_per_10m2": s["depth_steps"]["false_per_10m2"],
+        "pos_map_max_m": max(
+            [
+                v
+                for v in (s["spalling"]["position_error_m_max"], s["crack"]["position_error_m_max"])
+                if v is not None
+            ],
+            default=None,
+        ),
+        "pos_world_max_m": max(
+            [
+                v
+                for v in (
+                    s["spalling"]["world_position_error_m_max"],
+                    s["crack"]["world_position_error_m_max"],
+                )
+                if v is not None
+            ],
+            default=None,
+        ),
+        "area_err": s["spalling"]["area_rel_error_median"],
+        "area_bias": s["spalling"]["area_rel_error_bias"],
+        "depth_err": s["spalling"]["max_depth_rel_error_median"],
+        "depth_bias": s["spalling"]["max_depth_rel_error_bias"],
+        "volume_err": s["spalling"]["volume_rel_error_median"],
+        "volume_bias": s["spalling"]["volume_rel_error_bias"],
+        "length_err": s["crack"]["length_rel_error_median"],
+        "width_err_mm": float(np.median(width)) * 1e3 if width else None,
+        "map_rms_mm": None if rms is None else rms * 1e3,
+        "world_frame": result.alignment.source if result.alignment else None,
+        "s_depth": t["depth"],
+        "s_fusion": t["fusion"],
+        "s_defects": t["defects"],
+        "s_geometric": t["geometric"],
+    }
+
+
+COLUMNS = (
+    ("run", "run", None, ""),
+    ("config", "config", None, ""),
+    ("spall_recall", "spall rec", 1, ".2f"),
+    ("crack_recall", "crack rec", 1, ".2f"),
+    ("false_per_10m2", "false/10m²", 1, ".2f"),
+    ("steps_false_per_10m2", "steps false/10m²", 1, ".1f"),
+    ("pos_map_max_m", "pos map cm", 100, ".1f"),
+    ("pos_world_max_m", "pos world cm", 100, ".0f"),
+    ("area_err", "area", 1, ".2f"),
+    ("depth_err", "depth", 1, ".2f"),
+    ("depth_bias", "depth bias", 1, "+.2f"),
+    ("volume_err", "vol", 1, ".2f"),
+    ("length_err", "crack len", 1, ".2f"),
+    ("width_err_mm", "width mm", 1, ".2f"),
+    ("map_rms_mm", "map RMS mm", 1, ".1f"),
+    ("s_depth", "s/f depth", 1, ".2f"),
+    ("s_fusion", "fusion", 1, ".2f"),
+    ("s_defects", "defects", 1, ".2f"),
+    ("s_geometric", "geometric", 1, ".2f"),
+)
+
+
+def print_table(rows: list[dict]) -> None:
+    table = Table(title="registration (oracle evidence; gt = ground-truth depth, the baseline)")
+    for _, title, _, _ in COLUMNS:
+        table.add_column(title)
+    for r in rows:
+        cells = []
+        for key, _, scale, fmt in COLUMNS:
+            v = r.get(key)
+            cells.append("–" if v is None else (str(v) if scale is None else format(v * scale, fmt)))
+        table.add_row(*cells)
+    Console().print(table)
+
+
+def plot(rows: list[dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    keys = ("area_err", "depth_err", "volume_err", "length_err")
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    for k, name in enumerate(CONFIGS):
+        vals = [[r[key] for r in rows if r["config"] == name and r[key] is not None] for key in keys]
+        med = [np.median(v) if v else np.nan for v in vals]
+        ax.bar(np.arange(len(keys)) + 0.27 * (k - 1), med, 0.27, label=name)
+    ax.set_xticks(range(len(keys)), ["area", "max depth", "volume", "crack length"])
+    ax.set_ylabel("median |relative error|")
+    ax.axhline(0.06, color="k", lw=0.5, ls=":")
+    ax.legend()
+    ax.set_title("measurement errors per configuration (all runs)")
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+
+
+def run_seeds(seeds: list[int], out: Path, configs: tuple[str, ...]) -> list[dict]:
+    from flightlog import FlightLog
+    from registration import evaluate, register
+    from sim.world import BridgeWorld, WorldConfig
+
+    rows = []
+    for seed in seeds:
+        world = BridgeWorld(WorldConfig.for_seed(seed))
+        for kind, width in (("spalling", 2.0), ("crack", 1.4)):
+            scan, _ = _scans.best_face_scan(world.defects_truth(), kind, width, 1.4)
+            log_dir = out / f"seed{seed}_{kind}"
+            if not (log_dir / "groundtruth.tum").is_file():
+                _scans.write_scan_log(world, scan, log_dir, seed=seed)
+            vio = vio_frame_log(log_dir, seed)
+            truth = FlightLog.open(log_dir).defects_truth()
+            for name in configs:
+                result = register(log_dir, vio, "oracle", config(name), progress=True)
+                rows.append(row(f"seed{seed} {kind}", name, result, evaluate(result, truth), world))
+    return rows
+
+
+def run_log(log: Path, traj: Path, frame_step: int, configs: tuple[str, ...]) -> list[dict]:
+    from flightlog import FlightLog
+    from registration import evaluate, register
+    from sim.world import BridgeWorld, WorldConfig
+
+    flight = FlightLog.open(log)
+    world = None
+    if (log / "world.yaml").is_file():
+        world = BridgeWorld(WorldConfig.from_yaml(log / "world.yaml"))
+    rows = []
+    for name in configs:
+        result = register(flight, traj, "oracle", config(name, frame_step), progress=True)
+        rows.append(row(log.name, name, result, evaluate(result, flight.defects_truth()), world))
+    return rows
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, nargs="+", default=[0])
+    ap.add_argument("--log", type=Path, help="a flown simulated log (bridgescan simulate) instead of scans")
+    ap.add_argument("--traj", type=Path, help="its trajectory (VIO/SLAM, TUM)")
+    ap.add_argument("--frame-step", type=int, default=1, help="use every n-th stereo pair (--log)")
+    ap.add_argument("--configs", nargs="+", default=list(CONFIGS), choices=CONFIGS)
     ap.add_argument("--out", type=Path, default=Path("/tmp/bench_registration"))
     args = ap.parse_args()
-    import torch
+    import cv2
 
-    torch.set_num_threads(2)
-    from flightlog import FlightLog
-    from registration import RegistrationConfig, evaluate, register
-    from sim.world import BridgeWorld, WorldConfig
-
-    table = Table(title="registration on simulated face scans")
-    for col in (
-        "seed",
-        "depth",
-        "spall recall",
-        "crack recall",
-        "false/10m²",
-        "pos err max cm",
-        "area err med",
-        "depth err med",
-        "vol err med",
-        "map RMS mm",
-        "s/frame depth",
-        "fusion",
-        "defects",
-    ):
-        table.add_column(col)
-    for seed in args.seeds:
-        world = BridgeWorld(WorldConfig.for_seed(seed))
-        truth = world.defects_truth()
-        spalls = [
-            d
-            for d in truth.defects
-            if d.kind == "spalling" and d.extent_m >= 0.05 and abs(d.normal_world[2]) < 0.5
-        ]
-        target = max(spalls, key=lambda d: d.extent_m)
-        scan = FaceScan(
-            tuple(np.asarray(target.centroid_world) + 0.001 * np.asarray(target.normal_world)),
-            tuple(target.normal_world),
-            1.4,
-            1.4,
-        )
-        log_dir = args.out / f"seed{seed}"
-        if not (log_dir / "groundtruth.tum").is_file():
-            write_scan_log(world, scan, log_dir, seed=seed)
-        tum = log_dir / "groundtruth.tum"
-        for source in ("groundtruth", "stereo"):
-            cfg = RegistrationConfig()
-            cfg.depth.source = source
-            cfg.measure.spall_extent = "votes" if source == "groundtruth" else "depression"
-            res = register(log_dir, tum, "oracle", cfg)
-            s = evaluate(res, FlightLog.open(log_dir).defects_truth()).summary
-            try:
-                rms = f"{map_rms_m(res, world) * 1e3:.1f}"
-            except Exception:
-                rms = "n/a"
-            t = res.times.per_frame()
-
-            def f(v, scale=1.0, fmt=".2f"):
-                return "–" if v is None else format(v * scale, fmt)
-
-            table.add_row(
-                str(seed),
-                source,
-                f(s["spalling"]["recall"]),
-                f(s["crack"]["recall"]),
-                f(s["false_per_10m2"]),
-                f(s["spalling"]["position_error_m_max"], 100, ".1f"),
-                f(s["spalling"]["area_rel_error_median"]),
-                f(s["spalling"]["max_depth_rel_error_median"]),
-                f(s["spalling"]["volume_rel_error_median"]),
-                rms,
-                f(t["depth"]),
-                f(t["fusion"]),
-                f(t["defects"]),
-            )
-    Console().print(table)
+    cv2.setNumThreads(2)
+    args.out.mkdir(parents=True, exist_ok=True)
+    configs = tuple(args.configs)
+    if args.log:
+        if not args.traj:
+            ap.error("--log needs --traj")
+        rows = run_log(args.log, args.traj, args.frame_step, configs)
+    else:
+        rows = run_seeds(args.seeds, args.out, configs)
+    print_table(rows)
+    (args.out / "registration_bench.json").write_text(json.dumps(rows, indent=1))
+    plot(rows, args.out / "registration_bench.png")
+    Console().print(
+        f"rows: {args.out / 'registration_bench.json'}, plot: {args.out / 'registration_bench.png'}"
+    )
 
 
 if __name__ == "__main__":

@@ -106,7 +106,10 @@ class ReliefConfig(_Model):
     """Spall depth from the per-view depth maps (registration/relief.py): each view's points on a
     raster in the region's plane, levelled on that view's own ring, the median across views."""
 
-    enabled: bool = True  # off: area, depth and volume from the fused mesh
+    # Measured with SGBM stereo at 1.5 m (three world seeds): for spalls 40-60 mm deep the views
+    # give area errors of 1-6% against 11% from the fused mesh; for those ~20 mm deep neither is
+    # usable (-20..-90%), the mesh a little less wrong. Off: area, depth and volume from the mesh.
+    enabled: bool = True
     views: int = Field(16, ge=1)  # best views of each region used (most rays on it first)
     min_views: int = Field(3, ge=1)
     min_views_per_cell: int = Field(2, ge=1)
@@ -128,6 +131,8 @@ class ReliefConfig(_Model):
     # the map needs: smaller blocks and weaker smoothing keep shallow relief.
     stereo: StereoConfig | None = None
     depth_error_model: Path | None = None  # a registration.depth_error model file to correct depth
+    # the model's scalar inputs (the air temperature of the flight)
+    depth_error_scalars: dict[str, float] = Field(default_factory=lambda: {"temperature_c": 20.0})
 
 
 class GeometricConfig(_Model):

@@ -15,6 +15,7 @@ the opening (dirty or chipped margins along the crack) adds to the integral and 
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import cv2
@@ -93,11 +94,12 @@ def profile_areas_px(
     )
     core = np.abs(s)[None, :] <= half_core_px[:, None]
     outer = ~core
-    with np.errstate(invalid="ignore"):
+    with np.errstate(invalid="ignore", divide="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN profiles (off the image) are dropped below
         bg = np.nanmedian(np.where(outer, I, np.nan), axis=1)
         D = 1.0 - I / bg[:, None]
-    area = np.nansum(np.where(core, D, 0.0), axis=1) * step
-    peak = np.nanmax(np.where(core, D, np.nan), axis=1)
+        area = np.nansum(np.where(core, D, 0.0), axis=1) * step
+        peak = np.nanmax(np.where(core, D, np.nan), axis=1)
     ok = np.isfinite(I).all(axis=1) & (bg > cfg.min_background_dn)
     area[~ok], peak[~ok] = np.nan, np.nan
     return area, peak, bg

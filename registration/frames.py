@@ -167,8 +167,15 @@ class ViewPoints:
     ground truth, or stereo with the measurement's own settings and an optional learned depth-error
     correction (registration.depth_error). Used where the fused map is too coarse (spall relief)."""
 
-    def __init__(self, frames: FrameSource, stereo: StereoConfig | None = None, correction_path=None):
+    def __init__(
+        self,
+        frames: FrameSource,
+        stereo: StereoConfig | None = None,
+        correction_path=None,
+        correction_scalars: dict[str, float] | None = None,
+    ):
         self.frames = frames
+        self.correction_scalars = dict(correction_scalars or {})
         self.cfg = frames.cfg
         self.correction = None
         stereo_cfg = stereo or frames.cfg.stereo
@@ -207,7 +214,7 @@ class ViewPoints:
         else:
             ld = self.estimator.compute(left, right).on_left_image()
             if self.correction is not None:
-                ld = self.correction.correct(ld, left, self.frames.cam, {"temperature_c": 20.0})
+                ld = self.correction.correct(ld, left, self.frames.cam, self.correction_scalars)
             p_cam = ld.p_in_left_m
             ok = ld.valid & (ld.confidence >= self.cfg.min_confidence)
         ok &= p_cam[..., 2] <= self.cfg.max_depth_m

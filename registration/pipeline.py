@@ -261,7 +261,9 @@ def _relief(
     for d in spalls:
         plane = plane_of(d.normal_world, d.centroid_world)
         regions.append((d.id, plane, plane.to_2d(surface.vertices_world[d.cells]), d.best_views))
-    points = ViewPoints(frames, cfg.relief.stereo, cfg.relief.depth_error_model)
+    points = ViewPoints(
+        frames, cfg.relief.stereo, cfg.relief.depth_error_model, cfg.relief.depth_error_scalars
+    )
     n_views = len({v for d in spalls for v in d.best_views[: cfg.relief.views]})
     task = bar.add_task("spall relief from the views", total=n_views)
     got = measure_reliefs(regions, points, cfg.relief, cfg.fusion.voxel_m, lambda: bar.advance(task))

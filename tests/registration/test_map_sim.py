@@ -134,6 +134,7 @@ def test_without_telemetry_the_world_is_the_vio_frame(scan_log, tmp_path):
     shutil.copytree(log_dir, bare, ignore=shutil.ignore_patterns("telemetry", "gimbal0"))
     cfg = _gt_config()
     cfg.geometric.enabled = False  # not what this test is about
+    cfg.relief.enabled = False  # spall measurements from the fused mesh (the default: the views)
     result = register(bare, vio, "oracle", cfg)
     assert result.alignment.source == "vio" and result.anchor is None
     assert "no telemetry" in result.alignment.note
@@ -142,6 +143,12 @@ def test_without_telemetry_the_world_is_the_vio_frame(scan_log, tmp_path):
     assert ev.frame == "map" and ev.summary["spalling"]["recall"] >= 0.9
     assert ev.summary["spalling"]["position_error_m_max"] <= 0.05  # the map itself is as good
     assert ev.summary["spalling"]["world_position_error_m_max"] is None
+    for m in ev.matches:
+        if m.kind == "spalling" and m.found and m.in_scope:
+            d = next(r for r in result.defects if r.id == m.region_id)
+            assert d.extent_source != "relief"
+            assert abs(m.area_rel_error) <= 0.06 and abs(m.max_depth_rel_error) <= 0.24
+            assert abs(m.volume_rel_error) <= 0.19
     assert "not available" in ev.summary["frames"]["world_position_error"]
     files = write_outputs(tmp_path / "out", result)
     geo = json.loads(files["geojson"].read_text())
