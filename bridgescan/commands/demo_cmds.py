@@ -28,6 +28,9 @@ def demo_cmd(
         list[str] | None, typer.Option("--faces", help="only these faces (walls, underside, east, ...)")
     ] = None,
     config: Annotated[Path | None, typer.Option(help="pipeline YAML (see `bridgescan config show`)")] = None,
+    model: Annotated[
+        Path | None, typer.Option(help="classifier model file (default: the compact model shipped)")
+    ] = None,
     force: Annotated[
         list[str] | None, typer.Option(help="rerun this stage even if its inputs are unchanged (repeatable)")
     ] = None,
@@ -53,6 +56,8 @@ def demo_cmd(
     except ValueError as exc:
         console.print(f"[red]error:[/red] {exc}")
         raise typer.Exit(2) from exc
+    if model is not None:
+        cfg.model = model
     settings = DemoSettings(seed, preset, camera_scale, tuple(elements or ()), tuple(faces or ()))
     outputs = Outputs(out)
     t0 = time.perf_counter()
