@@ -163,7 +163,7 @@ def print_table(rows: list[dict]) -> None:
             v = r.get(key)
             cells.append("–" if v is None else (str(v) if scale is None else format(v * scale, fmt)))
         table.add_row(*cells)
-    Console().print(table)
+    Console(width=max(200, Console().width)).print(table)
 
 
 def plot(rows: list[dict], path: Path) -> None:
