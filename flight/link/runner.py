@@ -286,6 +286,9 @@ class MissionRunner:
         if bad:
             raise PreflightError([f"{c.name}: {c.detail}" for c in bad])
         res.battery_start_pct = link.state.battery_pct
+        # what the previous sortie reached says nothing about this one (its last index may be lower)
+        link.state.last_reached = -1
+        link.state.mission_current = -1
         try:
             if link.state.is_ardupilot:
                 link.set_mode("GUIDED")

@@ -81,21 +81,29 @@ def test_views_count_frustum_gsd_incidence_and_occlusion():
     s = structure_from_dict(WALL)
     g = StructureGeometry(s)
     surfaces = target_surfaces(s)
-    cells = sample_cells(s, g, surfaces, 0.25, 1.0)
+    cells = sample_cells(s, g, surfaces, 0.1, 1.0)
     cam = sim_stereo_camera()
+    pinhole = cam.model_copy(update={"distortion": (0.0, 0.0, 0.0, 0.0)})
     south = next(x.index for x in surfaces if np.allclose(x.normal, [0, -1, 0]))
     # one camera 1.3 m south of the wall at x=5, z=2, looking north
     poses = CameraPoses(
         np.array([[5.0, -1.3, 2.0]]), np.array([np.pi / 2]), np.array([0.0]), np.zeros(1, int)
     )
     crit = ViewCriteria(gsd_max_m=0.003, max_incidence_rad=np.radians(60))
-    v = count_views(g, cam, cells, poses, crit)
+    v = count_views(g, pinhole, cells, poses, crit)
     seen = v > 0
     assert np.all(cells.surface[seen] == south)
-    # what it sees is the image footprint on the wall (2.1 x 1.35 m at 1.3 m)
-    fw, fh = cam.footprint_m(1.3)
-    area = cells.area[seen].sum()
-    assert area == pytest.approx(fw * fh, rel=0.15)
+    # without distortion, what it sees is the image footprint on the wall (2.1 x 1.35 m at 1.3 m)
+    fw, fh = pinhole.footprint_m(1.3)
+    assert cells.area[seen].sum() == pytest.approx(fw * fh, rel=0.15)
+    # the barrel lens's edge pixels are coarser than 3 mm: only a rounded central part counts,
+    # inside the sharp rectangle (0.67 x 0.65 m) and most of it
+    v = count_views(g, cam, cells, poses, crit)
+    seen = v > 0
+    sw, sh = cam.sharp_footprint_m(1.3, 0.003)
+    assert 0.65 * sw * sh <= cells.area[seen].sum() <= 1.05 * sw * sh
+    p = cells.p[seen]
+    assert np.all(np.abs(p[:, 0] - 5.0) <= sw / 2 + 0.1) and np.all(np.abs(p[:, 2] - 2.0) <= sh / 2 + 0.1)
     # at 2 m the GSD (2 / 457 = 4.4 mm) is too coarse: nothing counts
     far = CameraPoses(np.array([[5.0, -2.0, 2.0]]), np.array([np.pi / 2]), np.array([0.0]), np.zeros(1, int))
     assert count_views(g, cam, cells, far, crit).sum() == 0

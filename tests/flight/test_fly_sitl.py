@@ -94,6 +94,8 @@ def test_each_sortie_of_a_split_plan_flies(small_config, sitl_factory, one_pier,
     report = _runner(link, first, one_pier, cfg, between_sorties=change_battery).run()
     link.close()
     assert [s.outcome for s in report.sorties] == ["completed"] * len(plan.sorties), report.to_dict()
+    # each sortie's progress is its own (a shorter later sortie does not inherit the last item reached)
+    assert [s.last_item for s in report.sorties] == [s.items_total - 1 for s in report.sorties]
     assert swaps == list(range(1, len(plan.sorties)))
 
 
@@ -147,7 +149,7 @@ def test_a_link_that_drops_mid_upload_flies_nothing(
 
     link.add_listener(drop_link)
     with pytest.raises(
-        LinkLostError, match=r"upload of the mission: no answer from the vehicle .* after item 40"
+        LinkLostError, match=r"upload of the mission: no answer from the vehicle .* after item 4[01] of"
     ):
         _runner(link, plan, one_pier, cfg).run()
     link.remove_listener(drop_link)

@@ -43,6 +43,7 @@ def test_simulate_flies_every_sortie_into_one_log(simulated):
     assert [s["after_sortie"] for s in meta["battery_swaps"]] == list(range(1, n))
     report = yaml.safe_load((out / "plan" / "flight" / "flight_report.yaml").read_text())
     assert report["ok"] and [s["outcome"] for s in report["sorties"]] == ["completed"] * n
+    assert all(s["last_item"] == s["items_total"] - 1 for s in report["sorties"])  # each to its end
     # images, IMU, ground truth, telemetry, mission, defects
     pairs = log.stereo_pairs()
     assert len(pairs) > 40  # 1 Hz
