@@ -229,7 +229,7 @@ def _run_detect(log_dir: Path, out: Outputs, cfg: PipelineConfig, model: Path | 
     }
     out.detect_summary.write_text(json.dumps(doc, indent=1))
     log.info(
-        "detect: %s; %d frames, %d defect windows", summary.model, summary.frames, summary.defect_windows
+        "detect: %s; %d frames, defect windows %s", summary.model, summary.frames, summary.defect_windows
     )
 
 
