@@ -339,7 +339,8 @@ def estimate_alignment(
             )
     if why is not None:
         if cfg.mode == "telemetry":
-            raise LogError(flight.mav0 / cfg.streams[0], f"cannot align the trajectory to the world: {why}")
+            where = flight.mav0 / (fixes.stream if fixes is not None else "telemetry")
+            raise LogError(where, f"cannot align the trajectory to the world: {why}")
         note = f"{why}: the world frame is the trajectory's (VIO) frame; nothing is georeferenced"
         log.warning("%s: %s", flight.root, note)
         return identity("vio", False, note)

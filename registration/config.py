@@ -182,7 +182,9 @@ class AlignConfig(_Model):
     # already in world ENU (ground truth, or a system that aligned it) and is georeferenced as is.
     mode: Literal["auto", "telemetry", "trajectory"] = "auto"
     dof: Literal[4, 6] = 4  # 4: yaw + translation (gravity is shared); 6: full rotation too
-    streams: tuple[str, ...] = ("telemetry", "telemetry_gcs")  # the first present one is used
+    # The first present one is used: the ground station's record (autopilot estimates only) before
+    # mav0/telemetry (in simulated logs the simulator's, whose x/y/z_enu_m are its ground truth).
+    streams: tuple[str, ...] = ("telemetry_gcs", "telemetry")
     # geodetic: lat/lon/alt through the anchor (what any autopilot reports); local: x/y/z_enu_m.
     position: Literal["auto", "geodetic", "local"] = "auto"
     min_fix_type: int = Field(3, ge=0)  # 3: 3D fix (MAVLink GPS_FIX_TYPE_3D_FIX and better)

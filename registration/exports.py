@@ -228,7 +228,8 @@ def write_outputs(out: Path | str, result: RegistrationResult, extra: dict | Non
     files = {}
     extra = dict(extra or {})
     if result.trajectory_world is not None:
-        files["trajectory_world"] = write_tum(out / "trajectory_world.tum", result.trajectory_world)
+        files["trajectory_world"] = out / "trajectory_world.tum"
+        write_tum(files["trajectory_world"], result.trajectory_world)
         extra.setdefault("trajectory_world", str(files["trajectory_world"]))
     return {
         "map": write_map_ply(out / "map.ply", result),

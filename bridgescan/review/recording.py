@@ -205,6 +205,11 @@ def _log_text(rec, o: RegistrationOutputs) -> None:
             level=rr.TextLogLevel.INFO,
         ),
     )
+    align = o.summary.get("world_alignment") or {}
+    if align:
+        level = rr.TextLogLevel.INFO if align.get("source") == "telemetry" else rr.TextLogLevel.WARN
+        text = f"world frame: {align.get('source')}; {align.get('note', '')}"
+        rec.log("log", rr.TextLog(text, level=level))
     for d in o.defects:
         best = d.get("best_views") or []
         if best and best[0] in views:

@@ -99,6 +99,7 @@ def test_oracle_registration_meets_targets(scan_log, tmp_path):
     assert summary["world_alignment"]["source"] == "telemetry"
     assert len(summary["world_alignment"]["T_world_vio"]) == 4
     assert summary["world_alignment"]["sigma_yaw_rad"] > 0
+    assert read_tum(summary["trajectory_world"]).t_ns.size == result.trajectory_world.t_ns.size
     geo = json.loads(files["geojson"].read_text())
     assert geo["type"] == "FeatureCollection" and len(geo["features"]) >= len(result.defects)
     for f in geo["features"]:
