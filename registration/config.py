@@ -163,6 +163,10 @@ class GeometricConfig(_Model):
     min_finding_length_m: float = Field(0.05, ge=0.0)
     min_finding_cells: int = Field(5, ge=1)
     confirm_tol_m: float = Field(0.015, gt=0.0)  # outline points this close to an edge cell are confirmed
+    # With stereo depth a step must exceed this many sigmas of the depth noise at its range
+    # (z^2 / (f b) x the disparity noise): 6 mm is below the noise of SGBM at 1.5 m.
+    stereo_disparity_sigma_px: float = Field(0.1, gt=0.0)
+    stereo_noise_sigmas: float = Field(3.0, ge=0.0)
 
 
 class GeorefConfig(_Model):

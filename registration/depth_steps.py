@@ -63,9 +63,12 @@ class DepthStepFinding:
 class DepthStepCollector:
     """Runs the detector on every `frame_step`-th fused frame (pass 1); `cast(surface)` after fusion."""
 
-    def __init__(self, cfg: GeometricConfig, rays_in_rect):
+    def __init__(self, cfg: GeometricConfig, rays_in_rect, fb_px_m: float | None = None):
+        """`fb_px_m`: focal length x baseline of a stereo source (px m), for the range-dependent step
+        threshold; None for noise-free (ground-truth) depth."""
         self.cfg = cfg
         self.rays_in_rect = rays_in_rect  # (u, v) -> (..., 3) rays of the rectified camera
+        self.fb_px_m = fb_px_m
         self.views: list[ViewEdges] = []
         self._n = 0
 
@@ -76,6 +79,12 @@ class DepthStepCollector:
         edges = detect_depth_edges(frame.depth_rect_m, self.cfg)
         steps = edges.step_map_m()
         keep = edges.mask & (steps <= self.cfg.max_step_m)
+        if self.fb_px_m is not None:
+            # stereo: a step must stand `stereo_noise_sigmas` above the depth noise at its range,
+            # sigma_z = z^2 / (f b) * sigma_disparity
+            with np.errstate(invalid="ignore"):
+                sigma_z = frame.depth_rect_m**2 / self.fb_px_m * self.cfg.stereo_disparity_sigma_px
+                keep &= steps >= self.cfg.stereo_noise_sigmas * sigma_z
         vu = np.argwhere(keep).astype(np.int32)
         self.views.append(
             ViewEdges(frame.index, frame.T_world_rect.copy(), vu, steps[keep].astype(np.float32))

@@ -127,7 +127,8 @@ def register(
     traj_world = alignment.apply(traj)
     frames = FrameSource(flight, traj_world, cfg.depth, cfg.camera, cfg.right_camera, cfg.pose_tolerance_ns)
     times = StageTimes()
-    steps = DepthStepCollector(cfg.geometric, frames.rect.rays_in_rect) if cfg.geometric.enabled else None
+    fb = None if cfg.depth.source == "groundtruth" else frames.rect.f_px * frames.rect.baseline_m
+    steps = DepthStepCollector(cfg.geometric, frames.rect.rays_in_rect, fb) if cfg.geometric.enabled else None
     with _progress(progress) as bar:
         surface = _fuse(frames, cfg, times, bar, steps)
         voter = _vote(frames, surface, evidence, cfg, times, bar)

@@ -194,7 +194,7 @@ def test_stereo_registration_finds_the_defects(scan_log):
     assert ev.summary["spalling"]["recall"] >= 0.9
     assert ev.summary["false_per_10m2"] <= 1.0
     assert ev.summary["spalling"]["position_error_m_max"] <= 0.05
-    assert ev.summary["depth_steps"]["false_per_10m2"] <= 2.0
+    assert ev.summary["depth_steps"]["false_per_10m2"] <= 1.0
 
 
 @pytest.mark.slow
