@@ -82,12 +82,17 @@ class Outputs:
         return self.traj_slam if cfg.stages.slam else self.traj_vio
 
 
-def default_model(out: Outputs, cfg: PipelineConfig) -> Path | None:
-    """The classifier: the configured file, else one trained into the output folder, else None (shipped)."""
+def default_model(out: Outputs, cfg: PipelineConfig) -> Path:
+    """The classifier: the configured file, else one trained into the output folder, else the
+    compact model shipped with deepinspect (its bytes are part of the detect stage's fingerprint)."""
     if cfg.model is not None:
         return Path(cfg.model)
     trained = out.root / "model" / "model.pt"
-    return trained if trained.is_file() else None
+    if trained.is_file():
+        return trained
+    from deepinspect.checkpoint import DEFAULT_MODEL
+
+    return Path(DEFAULT_MODEL)
 
 
 def build_stages(log_dir: Path, out: Outputs, cfg: PipelineConfig) -> list[Stage]:
@@ -119,7 +124,7 @@ def build_stages(log_dir: Path, out: Outputs, cfg: PipelineConfig) -> list[Stage
         Stage(
             "detect",
             lambda: _run_detect(log_dir, out, cfg, model),
-            [log_dir, *([model] if model else [])],
+            [log_dir, model],
             [out.detections, out.detect_summary],
             cfg.section("detect") | {"model": str(model)},
             "sliding-window defect classification",
@@ -215,7 +220,7 @@ def _run_slam(log_dir: Path, out: Outputs, cfg: PipelineConfig) -> None:
     log.info("slam: %d key frames, %d loops accepted", len(result.keyframe_t_ns), len(result.accepted))
 
 
-def _run_detect(log_dir: Path, out: Outputs, cfg: PipelineConfig, model: Path | None) -> None:
+def _run_detect(log_dir: Path, out: Outputs, cfg: PipelineConfig, model: Path) -> None:
     from deepinspect.detect import detect_log
 
     summary = detect_log(log_dir, out.detections, model, cfg.detect)
