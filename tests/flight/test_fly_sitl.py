@@ -45,7 +45,11 @@ def test_plan_flies_to_completion_while_recording(sitl_factory, short_pier, tmp_
     s = report.sorties[0]
     assert s.outcome == "completed" and s.last_item == s.items_total - 1
     assert s.distance_m > 0.8 * planned.length_m
-    assert s.min_clearance_m >= cfg.planner.min_clearance_m
+    # the plan keeps the rule (1 m, at a 1.17 m standoff); the vehicle follows it within its
+    # controller's tracking error (measured: p95 0.18 m, max 0.34 m)
+    tracking = 0.35
+    assert planned.min_clearance_m >= cfg.planner.min_clearance_m
+    assert s.min_clearance_m >= cfg.planner.min_clearance_m - tracking
     sitl.close()
     fl = FlightLog.open(log)  # the simulator's flight log, with our telemetry beside it
     assert len(fl.imu) > 1000
@@ -70,7 +74,6 @@ def test_plan_flies_to_completion_while_recording(sitl_factory, short_pier, tmp_
     drift = float(np.max(np.linalg.norm(bias - bias[0], axis=1)))
     truth = fl.groundtruth.trajectory.p_world_body
     true_clearance = float(StructureGeometry(short_pier).clearance(truth).min())
-    tracking = 0.35  # what the SITL's controller adds (measured: p95 0.18 m, max 0.34 m)
     assert true_clearance >= cfg.planner.min_clearance_m - drift - tracking, (true_clearance, drift)
 
 
