@@ -359,10 +359,19 @@ def make_sim_logs(
 
 # ------------------------------------------------------------------------------ the demo model
 def bench_demo_model(args, work: Path) -> dict:
-    """The shipped compact model: distilled from FVGG on CSSC, then fine-tuned on simulated field patches;
+    """The shipped compact model: trained on CSSC (FVGG soft targets with --teacher), then fine-tuned on
+    simulated field patches;
     CSSC-only vs CSSC+sim measured on the frames of a held-out simulated world (same run)."""
-    from deepinspect.checkpoint import DEFAULT_MODEL, load_model
-    from deepinspect.config import DetectConfig, FromSimConfig, ImportConfig, SplitConfig, TrainConfig
+    from deepinspect.checkpoint import DEFAULT_MODEL
+    from deepinspect.config import (
+        BuildConfig,
+        DetectConfig,
+        FromSimConfig,
+        ImportConfig,
+        SplitConfig,
+        TrainConfig,
+        load_config,
+    )
     from deepinspect.dataset_import import import_folders
     from deepinspect.detect import Detector
     from deepinspect.evaluate import evaluate
@@ -375,107 +384,104 @@ def bench_demo_model(args, work: Path) -> dict:
     if not cssc.is_file():
         m = import_folders(CSSC, ImportConfig(verify_images=False)).manifest
         split_manifest(m, SplitConfig(seed=0)).write(cssc)
-    teacher = args.teacher or work / "fvgg_hed_source.pt"
-    if not Path(teacher).is_file():
-        raise SystemExit(f"no FVGG teacher at {teacher}: run --only accuracy first or pass --teacher")
     logs = make_sim_logs(work / "simlogs", args.sim_seeds, args.sim_frames, (1.0, 3.5), args.threads)
     held_out = make_sim_logs(
         work / "simlogs", [args.sim_test_seed], args.sim_frames // 2, (1.0, 3.5), args.threads
     )
+    # posed views are independent places: 1 s of frames per source; every frame, 80 cuts per size
+    sim_cfg = FromSimConfig(
+        segment_s=1.0, frame_step=1, build=BuildConfig(cuts_per_image=80, max_negatives_per_image=12)
+    )
     sim_train = work / "sim_train" / "manifest.csv"
     if not sim_train.is_file():
-        res = build_from_sim(logs, sim_train.parent, FromSimConfig(frame_step=1))
+        res = build_from_sim(logs, sim_train.parent, sim_cfg)
         split_manifest(res.manifest, SplitConfig(fractions=(0.85, 0.15, 0.0), seed=0)).write(sim_train)
     sim_test = work / "sim_test" / "manifest.csv"
     if not sim_test.is_file():
-        res = build_from_sim(held_out, sim_test.parent, FromSimConfig(frame_step=1))
-        res.manifest.with_splits(["test"] * len(res.manifest)).write(sim_test)
-    base = TrainConfig(
-        arch="compact",
-        iterations=args.compact_iterations,
-        batch_size=64,
-        optimizer="adam",
-        lr=2e-3,
-        lr_steps={int(args.compact_iterations * 0.7): 5e-4},
-        weight_decay=1e-5,
-        checkpoint_every=200,
-        threads=args.threads,
-        cache_dir=args.cache_dir,
+        build_from_sim(held_out, sim_test.parent, sim_cfg).manifest.write(sim_test)
+    configs = REPO / "deepinspect" / "configs"
+    stage1 = load_config(
+        TrainConfig, configs / "compact_cssc.yaml", threads=args.threads, cache_dir=args.cache_dir
     )
-    base.augment.crop_scale = (0.7, 1.0)
+    if args.teacher is not None:
+        stage1 = stage1.model_copy(update={"teacher": Path(args.teacher)})
     cssc_only = work / "compact_cssc.pt"
     t0, c0 = time.time(), cpu_s()
     if not cssc_only.is_file():
-        train([cssc], cssc_only, base.model_copy(update={"teacher": Path(teacher)}))
+        train([cssc], cssc_only, stage1)
     tuned = work / "compact_cssc_sim.pt"
     if not tuned.is_file():
-        ft = base.model_copy(
-            update={
-                "init_from": cssc_only,
-                "iterations": args.finetune_iterations,
-                "lr": 1e-3,
-                "lr_steps": {int(args.finetune_iterations * 0.7): 3e-4},
-            }
+        stage2 = load_config(
+            TrainConfig, configs / "compact_sim_finetune.yaml", threads=args.threads, init_from=cssc_only
         )
-        train([cssc, sim_train], tuned, ft)
+        train([cssc, sim_train], tuned, stage2)
     train_wall, train_cpu = time.time() - t0, cpu_s() - c0
+    frame_sets = {f"views seed {args.sim_test_seed}": held_out}
+    if args.flight_log is not None:
+        frame_sets[f"flight {Path(args.flight_log).name}"] = [Path(args.flight_log)]
     rows = []
     for name, path in (("CSSC only", cssc_only), ("CSSC + sim", tuned)):
-        _, info = load_model(path)
-        patches_cssc = evaluate(path, [cssc]).metrics
-        patches_sim = evaluate(path, [sim_test]).metrics
-        frames = evaluate_frames(Detector(path, DetectConfig(depth="groundtruth")), held_out, frame_step=2)
-        rows.append(
-            {
-                "model": name,
-                "path": str(path),
-                "cssc_test_accuracy": patches_cssc["accuracy"],
-                "cssc_test_mca": patches_cssc["mean_class_accuracy"],
-                "sim_patch_accuracy": patches_sim["accuracy"],
-                "sim_patch_mca": patches_sim["mean_class_accuracy"],
-                "sim_window_accuracy": frames.metrics["accuracy"],
-                "sim_window_mca": frames.metrics["mean_class_accuracy"],
-                "sim_window_recall": {c: v["recall"] for c, v in frames.metrics["per_class"].items()},
-                "sim_window_thresholded_mca": frames.thresholded["mean_class_accuracy"],
-                "frames": frames.frames,
-                "windows": frames.metrics["n"],
+        row = {"model": name, "path": str(path)}
+        m = evaluate(path, [cssc]).metrics
+        row["cssc_test"] = {k: m[k] for k in ("accuracy", "mean_class_accuracy", "n")}
+        m = evaluate(path, [sim_test]).metrics
+        row["sim_patches"] = {k: m[k] for k in ("accuracy", "mean_class_accuracy", "n")}
+        row["sim_patches"]["recall"] = {c: v["recall"] for c, v in m["per_class"].items()}
+        for set_name, dirs in frame_sets.items():
+            ev = evaluate_frames(
+                Detector(path, DetectConfig(depth="groundtruth")), dirs, frame_step=args.frame_step
+            )
+            row[set_name] = {
+                "accuracy": ev.metrics["accuracy"],
+                "mean_class_accuracy": ev.metrics["mean_class_accuracy"],
+                "recall": {c: v["recall"] for c, v in ev.metrics["per_class"].items()},
+                "thresholded_mean_class_accuracy": ev.thresholded["mean_class_accuracy"],
+                "frames": ev.frames,
+                "windows": ev.metrics["n"],
             }
-        )
-        print(json.dumps(rows[-1]), flush=True)
+        rows.append(row)
+        print(json.dumps(row), flush=True)
+    header = ["model", "CSSC test acc / mean class", "sim patches acc / mean class / crack rec / spall rec"]
+    header += [
+        f"{k}: windows acc / mean class / crack rec / spall rec / thresholded mean class" for k in frame_sets
+    ]
+    table = []
+    for r in rows:
+        c, sp = r["cssc_test"], r["sim_patches"]
+        line = [
+            r["model"],
+            f"{c['accuracy']:.3f} / {c['mean_class_accuracy']:.3f} ({c['n']} patches)",
+            f"{sp['accuracy']:.3f} / {sp['mean_class_accuracy']:.3f} / {sp['recall']['crack']:.3f}"
+            f" / {sp['recall']['spalling']:.3f} ({sp['n']} patches)",
+        ]
+        for k in frame_sets:
+            f = r[k]
+            line.append(
+                f"{f['accuracy']:.3f} / {f['mean_class_accuracy']:.3f} / {f['recall']['crack']:.3f}"
+                f" / {f['recall']['spalling']:.3f} / {f['thresholded_mean_class_accuracy']:.3f}"
+                f" ({f['frames']} frames, {f['windows']} windows)"
+            )
+        table.append(line)
     _table(
-        f"Compact model (held-out simulated world seed {args.sim_test_seed}; same run)",
-        [
-            "model",
-            "CSSC test acc",
-            "CSSC mean class",
-            "sim patches acc",
-            "sim patches mean class",
-            "sim windows acc",
-            "sim windows mean class",
-            "crack recall",
-            "spalling recall",
-        ],
-        [
-            [
-                r["model"],
-                r["cssc_test_accuracy"],
-                r["cssc_test_mca"],
-                r["sim_patch_accuracy"],
-                r["sim_patch_mca"],
-                r["sim_window_accuracy"],
-                r["sim_window_mca"],
-                r["sim_window_recall"]["crack"],
-                r["sim_window_recall"]["spalling"],
-            ]
-            for r in rows
-        ],
+        f"Compact model: CSSC only vs CSSC + sim (held-out worlds, same run; train {train_wall:.0f} s)",
+        header,
+        table,
     )
     if args.install:
         import shutil
 
+        from deepinspect.checkpoint import record_metrics
+
         DEFAULT_MODEL.parent.mkdir(parents=True, exist_ok=True)
         shutil.copy(tuned, DEFAULT_MODEL)
-        print(f"installed {tuned} as {DEFAULT_MODEL}")
+        held_out_desc = {
+            "sim_test_seed": args.sim_test_seed,
+            "sim_train_seeds": list(args.sim_seeds),
+            "frame_step": args.frame_step,
+            "note": "CSSC test = source-photo test split; sim = a simulated world not trained on",
+        }
+        record_metrics(DEFAULT_MODEL, "held_out", {**held_out_desc, "models": rows})
+        print(f"installed {tuned} as {DEFAULT_MODEL} (held-out metrics recorded in it)")
     return {"rows": rows, "train_wall_s": train_wall, "train_cpu_s": train_cpu}
 
 
@@ -496,9 +502,9 @@ def main() -> int:
     ap.add_argument("--sim-seeds", type=lambda s: [int(v) for v in s.split(",")], default=[1, 2, 3, 4])
     ap.add_argument("--sim-test-seed", type=int, default=5)
     ap.add_argument("--sim-frames", type=int, default=120, help="rendered views per world")
-    ap.add_argument("--compact-iterations", type=int, default=2000)
-    ap.add_argument("--finetune-iterations", type=int, default=800)
     ap.add_argument("--install", action="store_true", help="copy the tuned model to deepinspect/assets/")
+    ap.add_argument("--flight-log", type=Path, default=None, help="a flown simulated log to evaluate on too")
+    ap.add_argument("--frame-step", type=int, default=2, help="every n-th frame of the held-out logs")
     args = ap.parse_args()
     os.environ.setdefault("DEEPINSPECT_QUIET", "1")
     args.work.mkdir(parents=True, exist_ok=True)

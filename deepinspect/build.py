@@ -82,7 +82,11 @@ class _Counter:
 
 
 def cut_image(
-    masks: dict[str, np.ndarray], shape: tuple[int, int], cfg: BuildConfig, rng: np.random.Generator
+    masks: dict[str, np.ndarray],
+    shape: tuple[int, int],
+    cfg: BuildConfig,
+    rng: np.random.Generator,
+    k_of_size: dict[int, float] | None = None,
 ) -> tuple[list[Cut], dict[str, int]]:
     """The kept cuts of one image (after the rule and position de-duplication) and tallies."""
     h, w = shape
@@ -91,7 +95,7 @@ def cut_image(
     labelled = np.argwhere(np.any(np.stack(list(masks.values())), axis=0)) if masks else np.zeros((0, 2), int)
     tally = {"positive": 0, "negative": 0, "dropped": 0, "duplicate": 0}
     cuts: list[Cut] = []
-    for size, k in sorted(cfg.k_of_size.items()):
+    for size, k in sorted((k_of_size or cfg.k_of_size).items()):
         if size > h or size > w:
             continue
         seen: set[tuple[int, int]] = set()
@@ -148,7 +152,7 @@ def build_subimages(
         if bad:
             result.skipped.append((item.image_path, f"mask size differs from the image for {bad}"))
             continue
-        cuts, tally = cut_image(item.masks, img.shape[:2], cfg, rng)
+        cuts, tally = cut_image(item.masks, img.shape[:2], cfg, rng, item.k_of_size)
         for key, v in tally.items():
             tallies[key] += v
         for cut in cuts:
@@ -158,7 +162,8 @@ def build_subimages(
                 tallies["duplicate_pixels"] += 1
                 continue
             hashes.add(digest)
-            name = f"{_safe(item.source)}_{cut.size}_{cut.x}_{cut.y}.{cfg.image_format}"
+            stem = f"{_safe(item.source)}_{_safe(item.image_path.stem)}"
+            name = f"{stem}_{cut.size}_{cut.x}_{cut.y}.{cfg.image_format}"
             path = out / cut.label / name
             path.parent.mkdir(parents=True, exist_ok=True)
             bgr = patch if patch.ndim == 2 else cv2.cvtColor(np.ascontiguousarray(patch), cv2.COLOR_RGB2BGR)

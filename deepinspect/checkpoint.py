@@ -131,3 +131,19 @@ def load_model(path: Path | str | None = None) -> tuple[FVGG | CompactNet, Model
         payload.get("meta", {}),
     )
     return model.eval(), info
+
+
+def record_metrics(path: Path | str, name: str, metrics: dict) -> None:
+    """Add (or replace) `metrics[name]` in a model file, e.g. results measured after training on
+    held-out data; written atomically, weights untouched."""
+    path = Path(path)
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # torch raises several types for bad files
+        raise ModelFileError(path, f"not a readable model file ({type(exc).__name__}: {exc})") from exc
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        raise ModelFileError(path, f"not a {FORMAT} file")
+    payload.setdefault("metrics", {})[name] = metrics
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(payload, tmp)
+    tmp.replace(path)

@@ -4,7 +4,8 @@ the window's pixels only and the dense pass over a frame equals classifying ever
 
 It reads luminance (mono cameras; RGB input is converted inside), ~160k parameters (0.6 MB), about
 5 kFLOP per input pixel: a 752x480 frame costs ~1.8 GFLOP. Trained on CSSC patches (resized to the
-window) with soft targets from FVGG, then fine-tuned on simulated field patches (`dataset from-sim`).
+window; soft targets from an FVGG teacher optional, the shipped model has none), then fine-tuned on
+simulated field patches (`dataset from-sim`); deepinspect/configs/compact_*.yaml hold both stages.
 """
 
 from __future__ import annotations

@@ -69,6 +69,11 @@ class BuildConfig(_Config):
 
 class FromSimConfig(_Config):
     build: BuildConfig = Field(default_factory=BuildConfig)
+    # Cuts covering a fixed size on the surface (m -> rule k), at the frame's median ground-truth depth:
+    # the sizes the detector's distance-dependent window sees (0.25 m, and 0.325 m as 130/100 of it).
+    # None cuts the paper's fixed 100x100 and 130x130 pixels (build.k_of_size).
+    k_of_size_m: dict[float, float] | None = Field(default_factory=lambda: {0.25: 0.04, 0.325: 0.06})
+    min_cut_px: int = 24
     camera: str = "cam0"
     frame_step: int = Field(5, ge=1)  # use every n-th frame (neighbouring frames are near duplicates)
     segment_s: float = Field(10.0, gt=0.0)  # frames of one log within this time form one source
@@ -117,6 +122,7 @@ class TrainConfig(_Config):
     augment: AugmentConfig = Field(default_factory=AugmentConfig)
     # Feature cache of the frozen trunk: variant 0 is the clean patch, the others are augmented.
     cache_variants: int = Field(2, ge=1)
+    augmented_fraction: float = Field(0.5, gt=0.0, le=1.0)  # training patches that get augmented variants
     cache_dir: Path | None = None  # default: $XDG_CACHE_HOME/bridgescan/features (shared by runs)
     cache_dtype: Literal["float16", "float32"] = "float16"
     trunk_precision: Literal["bf16", "fp32"] = "bf16"  # bf16 runs the frozen trunk ~4x faster on AVX512/AMX
@@ -143,7 +149,7 @@ class DetectConfig(_Config):
     thresholds: dict[str, float] | None = None  # per class; None uses the model's calibrated ones
     frame_step: int = Field(1, ge=1)
     camera: str = "cam0"
-    threads: int = 1
+    threads: int = 2
     precision: Literal["fp32", "bf16"] = "fp32"
 
 

@@ -84,7 +84,6 @@ class FeatureCache:
             "init": getattr(model, "init_origin", "?"),
             "trunk": _trunk_digest(model),
             "input_size": input_size,
-            "augment": augment.model_dump(),
             "seed": seed,
             "precision": precision,
             "dtype": dtype,
@@ -110,7 +109,13 @@ class FeatureCache:
             raise ValueError(f"{exc.args[0]} is not in this feature cache") from exc
 
     def _paths(self, variant: int) -> tuple[Path, Path]:
-        return self.folder / f"v{variant}.npy", self.folder / f"v{variant}.done.npy"
+        """Variant 0 (clean) is shared by every augmentation setting; the others are named by theirs."""
+        tag = "v0" if variant == 0 else f"v{variant}-{self._augment_digest}"
+        return self.folder / f"{tag}.npy", self.folder / f"{tag}.done.npy"
+
+    @property
+    def _augment_digest(self) -> str:
+        return hashlib.sha256(json.dumps(self.augment.model_dump(), sort_keys=True).encode()).hexdigest()[:8]
 
     def done_mask(self, variant: int) -> np.ndarray:
         _, marker = self._paths(variant)

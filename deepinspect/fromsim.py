@@ -2,8 +2,11 @@
 label image (mav0/label0: 0 no_defect, 1 crack, 2 spalling) is cut by the paper's rule, like the
 paper's field images (its Table II: +11-14 points after tuning with them).
 
-Frames of one log within `segment_s` seconds show the same surface, so they form one source (the
-split keeps them together); different logs are different sources.
+Cuts cover a fixed size on the surface (0.25 m and 0.325 m by default, at the frame's median
+ground-truth depth), the sizes the distance-dependent window sees; `k_of_size_m: null` cuts the
+paper's fixed 100x100 and 130x130 pixels instead. Frames of one log within `segment_s` seconds show
+the same surface, so they form one source (the split keeps them together); different logs are
+different sources.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ def sim_frames(
     if labels is None:
         raise LogError(log.mav0 / ("label" + cfg.camera.removeprefix("cam")), "this log has no label images")
     cams = log.images(cfg.camera)
+    focal_px = log.camera(cfg.camera).intrinsics[0]
     name = Path(log.root).resolve().name
     t0 = int(cams.t_ns[0]) if len(cams) else 0
     for i in range(0, len(cams), cfg.frame_step):
@@ -48,7 +52,30 @@ def sim_frames(
         if sum(int(m.sum()) for m in masks.values()) < cfg.min_defect_pixels:
             masks = {}
         segment = (t - t0) // int(cfg.segment_s * 1e9)
-        yield LabelledImage(cams.path(i), f"sim:{name}:{segment:04d}", masks, image=img)
+        yield LabelledImage(
+            cams.path(i),
+            f"sim:{name}:{segment:04d}",
+            masks,
+            image=img,
+            k_of_size=_sizes_px(log, cfg, t, focal_px),
+        )
+
+
+def _sizes_px(log: FlightLog, cfg: FromSimConfig, t_ns: int, focal_px: float) -> dict[int, float] | None:
+    """Cut sizes in pixels for `k_of_size_m` at the frame's median depth (None: the config's pixel sizes)."""
+    if cfg.k_of_size_m is None:
+        return None
+    depth = log.read_depth_m(cfg.camera, t_ns)
+    valid = depth[depth > 0] if depth is not None else np.zeros(0)
+    if not len(valid):
+        return None
+    z = float(np.median(valid))
+    out: dict[int, float] = {}
+    for size_m, k in cfg.k_of_size_m.items():
+        px = round(focal_px * size_m / z)
+        if px >= cfg.min_cut_px:
+            out[px] = k
+    return out or None
 
 
 def build_from_sim(log_dirs: list[Path], out: Path | str, cfg: FromSimConfig | None = None) -> BuildResult:

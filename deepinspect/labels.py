@@ -36,6 +36,7 @@ class LabelledImage:
     source: str
     masks: dict[str, np.ndarray]  # defect class -> (H, W) bool
     image: np.ndarray | None = None  # pixels when already in memory (simulated frames)
+    k_of_size: dict[int, float] | None = None  # cut sizes (px) and rule k for this image; None: the config's
 
 
 def class_of_label(name: str) -> str | None:

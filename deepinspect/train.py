@@ -131,6 +131,24 @@ def lr_at(it: int, cfg: TrainConfig) -> float:
     return lr
 
 
+# A run may be resumed with a different length or later learning-rate steps: these keys may differ as
+# long as the schedule of the iterations already run is unchanged (checked on the recorded history).
+_SCHEDULE_KEYS = ("iterations", "lr_steps", "checkpoint_every")
+
+
+def _resumable(state: dict, cfg: TrainConfig, n_train: int) -> bool:
+    """Whether a checkpoint continues this run: same data and configuration up to the schedule's
+    length, and the learning rate of every iteration it ran equal to this schedule's."""
+    saved = dict(state.get("config") or {})
+    now = cfg.model_dump(mode="json")
+    for key in _SCHEDULE_KEYS:
+        saved.pop(key, None)
+        now.pop(key, None)
+    if saved != now or state.get("n_train") != n_train or state.get("iteration", 0) > cfg.iterations:
+        return False
+    return all(abs(h["lr"] - lr_at(h["iteration"] - 1, cfg)) <= 1e-12 for h in state.get("history", []))
+
+
 def _optimizer(params, cfg: TrainConfig) -> torch.optim.Optimizer:
     """SGD (momentum, weight decay) or Adam; the fused CPU kernels update FVGG's 124M trained weights
     ~3x faster than the per-tensor loop (same arithmetic)."""
@@ -177,9 +195,14 @@ def train_fvgg(data: TrainData, out: Path, cfg: TrainConfig, resume: bool = True
         dtype=cfg.cache_dtype,
         tag="fvgg",
     )
-    feats, train_rows = [], None
-    for v in range(cfg.cache_variants):
-        arr, train_rows = cache.features(v, train_samples, "trunk features (train)")
+    # variant 0 (clean) of every training patch; augmented variants of a seeded share of them
+    arr, train_rows = cache.features(0, train_samples, "trunk features (train)")
+    feats = [arr]
+    pick = np.random.default_rng([cfg.seed, 3]).random(len(train_samples)) < cfg.augmented_fraction
+    has_aug = np.flatnonzero(pick)
+    for v in range(1, cfg.cache_variants):
+        subset = [train_samples[i] for i in has_aug]
+        arr, _ = cache.features(v, subset, f"trunk features (train, variant {v})")
         feats.append(arr)
     val_f = cache.features(0, data.val, "trunk features (val)") if data.val else None
     test_f = cache.features(0, data.test, "trunk features (test)") if data.test else None
@@ -193,7 +216,7 @@ def train_fvgg(data: TrainData, out: Path, cfg: TrainConfig, resume: bool = True
     resume_path = out.with_name(out.name + ".resume.pt")
     if resume and resume_path.is_file():
         state = torch.load(resume_path, map_location="cpu", weights_only=False)
-        if state.get("config") == cfg.model_dump(mode="json") and state.get("n_train") == len(train_samples):
+        if _resumable(state, cfg, len(train_samples)):
             model.load_state_dict(state["model"], strict=False)
             opt.load_state_dict(state["optimizer"])
             sampler.set_state(state["sampler"])
@@ -212,7 +235,7 @@ def train_fvgg(data: TrainData, out: Path, cfg: TrainConfig, resume: bool = True
         for it in range(start, cfg.iterations):
             _set_lr(opt, lr_at(it, cfg))
             idx = sampler.batch(cfg.batch_size)
-            var = variant_rng.integers(0, cfg.cache_variants, size=len(idx))
+            var = variant_rng.integers(0, cfg.cache_variants, size=len(idx)) * pick[idx]
             x = torch.from_numpy(
                 np.stack([feats[v][train_rows[i]] for i, v in zip(idx, var, strict=True)]).astype(np.float32)
             )
@@ -360,7 +383,8 @@ def _augment_batch(
     pixels: np.ndarray, idx: np.ndarray, aug: AugmentConfig, rng: np.random.Generator
 ) -> torch.Tensor:
     imgs = [augment(pixels[i].astype(np.float32) / 255.0, aug, rng) for i in idx]
-    return torch.from_numpy(np.stack(imgs)).permute(0, 3, 1, 2).contiguous()
+    # NHWC memory is what oneDNN's convolutions run fastest on (channels-last), ~2.5x for this net
+    return torch.from_numpy(np.stack(imgs)).permute(0, 3, 1, 2)
 
 
 def train_compact(
@@ -389,7 +413,7 @@ def train_compact(
     resume_path = out.with_name(out.name + ".resume.pt")
     if resume and resume_path.is_file():
         state = torch.load(resume_path, map_location="cpu", weights_only=False)
-        if state.get("config") == cfg.model_dump(mode="json") and state.get("n_train") == len(y_train):
+        if _resumable(state, cfg, len(y_train)):
             model.load_state_dict(state["model"])
             opt.load_state_dict(state["optimizer"])
             sampler.set_state(state["sampler"])
@@ -397,7 +421,10 @@ def train_compact(
             torch.set_rng_state(state["torch_rng"])
             history, start = state["history"], state["iteration"]
             log.info("resuming %s at iteration %d", out, start)
+        else:
+            log.warning("%s belongs to another configuration; starting afresh", resume_path)
     T = cfg.distill_temperature
+    model = model.to(memory_format=torch.channels_last)
     model.train()
     with progress_bar() as bar:
         task = bar.add_task("train compact", total=cfg.iterations, completed=start, info="")

@@ -159,8 +159,9 @@ def available_inits() -> list[str]:
     return out
 
 
-def hed_edge_map(image_rgb: np.ndarray, convention: InputConvention = CAFFE_BGR,
-                 bias_divisor: float | None = None) -> np.ndarray:
+def hed_edge_map(
+    image_rgb: np.ndarray, convention: InputConvention = CAFFE_BGR, bias_divisor: float | None = None
+) -> np.ndarray:
     """HED's fused edge probability (H, W) for an RGB uint8 image, computed in torch from the h5 weights.
 
     `bias_divisor` None divides the biases by the input's scale relative to Caffe's (CAFFE_BGR_SCALED then

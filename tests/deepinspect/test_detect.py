@@ -119,6 +119,25 @@ def test_default_model_is_shipped_and_used_when_no_path_is_given(caplog):
     assert info.path == DEFAULT_MODEL
 
 
+def test_recorded_metrics_are_added_to_a_model_file_and_weights_kept(tmp_path, compact_model):
+    import shutil
+
+    from deepinspect.checkpoint import ModelFileError, record_metrics
+
+    path = tmp_path / "copy.pt"
+    shutil.copy(compact_model, path)
+    record_metrics(path, "held_out", {"models": [{"model": "a", "cssc_test": {"accuracy": 0.5}}]})
+    model, info = load_model(path)
+    ref, _ = load_model(compact_model)
+    assert info.metrics["held_out"]["models"][0]["cssc_test"]["accuracy"] == 0.5
+    sd, sd_ref = model.state_dict(), ref.state_dict()
+    assert sd.keys() == sd_ref.keys() and all(torch.equal(sd[k], sd_ref[k]) for k in sd)
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a model")
+    with pytest.raises(ModelFileError, match=r"bad\.pt"):
+        record_metrics(bad, "x", {})
+
+
 def test_bad_model_file_is_a_clear_error(tmp_path):
     from deepinspect.checkpoint import ModelFileError
 

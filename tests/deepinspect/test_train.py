@@ -61,8 +61,10 @@ def test_fvgg_tiny_run_learns_and_beats_chance_on_held_out_photos(small_cssc, tm
         input_size=64,
         iterations=40,
         batch_size=16,
-        lr=2e-3,
+        optimizer="adam",  # the randomly initialised fc6-fc8 fit in 40 steps
+        lr=1e-4,
         lr_steps={},
+        weight_decay=0.0,
         cache_variants=1,
     )
     _model, info = train([small_cssc], tmp_path / "fvgg.pt", cfg)
@@ -102,7 +104,9 @@ def test_resume_continues_an_interrupted_run(small_cssc, tmp_path):
     assert not (tmp_path / "a.pt.resume.pt").exists()  # a finished run removes its checkpoint
     # interrupted: run 30 iterations with checkpoints every 10, then pretend it died at 20
     cfg2 = cfg.model_copy(update={"checkpoint_every": 10})
-    from deepinspect import train as train_mod
+    import sys
+
+    train_mod = sys.modules["deepinspect.train"]  # the package exports the function `train` by that name
 
     calls = {"n": 0}
     orig = train_mod.BalancedSampler.batch
@@ -125,3 +129,18 @@ def test_resume_continues_an_interrupted_run(small_cssc, tmp_path):
     hist_res = [h["loss"] for h in resumed.meta["history"]]
     assert len(hist_res) == 30
     assert np.allclose(hist_full, hist_res, rtol=1e-4, atol=1e-5)  # the same run, seeded
+
+
+def test_a_checkpoint_resumes_with_a_longer_schedule_only_if_its_past_is_unchanged():
+    from deepinspect.train import _resumable, lr_at
+
+    ran = TrainConfig(arch="compact", iterations=30, lr=1e-3, lr_steps={25: 1e-4})
+    history = [{"iteration": i + 1, "lr": lr_at(i, ran)} for i in range(20)]
+    state = {"config": ran.model_dump(mode="json"), "n_train": 100, "iteration": 20, "history": history}
+    assert _resumable(state, ran, 100)
+    longer = ran.model_copy(update={"iterations": 60, "lr_steps": {40: 1e-4}})
+    assert _resumable(state, longer, 100)  # iterations 1-20 ran at the same rate
+    assert not _resumable(state, ran.model_copy(update={"lr_steps": {10: 1e-4}}), 100)  # past changed
+    assert not _resumable(state, ran.model_copy(update={"iterations": 15}), 100)  # already past its end
+    assert not _resumable(state, ran.model_copy(update={"lr": 2e-3}), 100)
+    assert not _resumable(state, ran, 99)  # other data
