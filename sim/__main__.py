@@ -156,7 +156,14 @@ def main(argv: list[str] | None = None) -> int:
             }
         )
     try:
-        sim = Simulation(cfg, sky_visibility=None if world is None else world.sky_visibility)
+        collisions = None
+        if world is not None:  # the vehicle crashes into the structure it flies around
+            from sim.collision import CollisionDetector
+
+            collisions = CollisionDetector(world)
+        sim = Simulation(
+            cfg, sky_visibility=None if world is None else world.sky_visibility, collisions=collisions
+        )
     except OSError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
