@@ -19,8 +19,12 @@ def demo_cmd(
     seed: Annotated[int, typer.Option(help="world and simulator seed (0: the default bridge)")] = 0,
     preset: Annotated[str, typer.Option(help="planner preset (flight/config.py)")] = "demo",
     camera_scale: Annotated[
-        float, typer.Option(help="camera resolution factor (1.0: 752x480; 0.5: 376x240, faster)")
-    ] = 1.0,
+        float,
+        typer.Option(
+            help="camera resolution factor: 0.5 (376x240) keeps the demo within 10 minutes on 2 cores; "
+            "1.0 is the full 752x480 camera (about twice as long)"
+        ),
+    ] = 0.5,
     elements: Annotated[
         list[str] | None, typer.Option("--elements", help="inspect only these elements (e.g. pier1)")
     ] = None,

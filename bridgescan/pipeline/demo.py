@@ -31,7 +31,7 @@ class DemoSettings:
 
     seed: int = 0
     preset: str = "demo"
-    camera_scale: float = 1.0
+    camera_scale: float = 0.5  # 376x240: within the 10-minute budget on 2 cores (1.0: 752x480)
     elements: tuple[str, ...] = ()
     faces: tuple[str, ...] = ()
 
