@@ -52,7 +52,9 @@ def results_table(evaluation: Path, registration: Path) -> Table | None:
                 table.add_row(
                     f"{kind} found / in view", f"{s['found']} / {s['in_scope']} ({_pct(s['recall'])})"
                 )
-                table.add_row(f"{kind} position error (median)", _mm(s.get("position_error_m_median")))
+                map_m, world_m = s.get("position_error_m_median"), s.get("world_position_error_m_median")
+                label = f"{kind} position error, map / world (median)"
+                table.add_row(label, f"{_mm(map_m)} / {_mm(world_m)}")
         s = defects.get("spalling") or {}
         for key, label in (
             ("area_rel_error_median", "spall area error"),
@@ -62,6 +64,9 @@ def results_table(evaluation: Path, registration: Path) -> Table | None:
             if s.get(key) is not None:
                 table.add_row(f"{label} (median)", _pct(abs(s[key])))
         table.add_row("false regions per 10 m²", f"{defects.get('false_per_10m2', 0.0):.2f}")
+    note = (reg.get("world_alignment") or {}).get("note")
+    if note:
+        table.add_row("world frame", str(note))
     for name in ("vio", "slam"):
         if name in ev:
             e = ev[name]
