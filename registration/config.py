@@ -210,6 +210,15 @@ class AlignConfig(_Model):
     seed: int = 0
 
 
+class StructureMaskConfig(_Model):
+    """Report defects only on the structure described by LOG/structure.yaml (when the log has one and
+    the map is in the mission's world frame): regions on the ground, water or background are dropped."""
+
+    enabled: bool = True
+    tolerance_m: float = Field(0.3, gt=0.0)  # map + world-alignment error allowed off the prisms
+    min_share: float = Field(0.5, gt=0.0, le=1.0)  # share of a region's cells that must be on it
+
+
 class RegistrationConfig(_Model):
     depth: DepthConfig = Field(default_factory=DepthConfig)
     fusion: FusionConfig = Field(default_factory=FusionConfig)
@@ -220,6 +229,7 @@ class RegistrationConfig(_Model):
     geometric: GeometricConfig = Field(default_factory=GeometricConfig)
     georef: GeorefConfig = Field(default_factory=GeorefConfig)
     align: AlignConfig = Field(default_factory=AlignConfig)
+    structure: StructureMaskConfig = Field(default_factory=StructureMaskConfig)
     camera: str = "cam0"
     right_camera: str = "cam1"
     pose_tolerance_ns: int = Field(30_000_000, ge=0)  # frames this far outside the trajectory are skipped

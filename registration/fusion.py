@@ -105,7 +105,8 @@ class TsdfFusion:
     def integrate(self, frame: FrameDepth) -> None:
         o3d = self.o3d
         depth = np.nan_to_num(frame.depth_rect_m, nan=0.0).astype(np.float32)
-        if not (depth > 0).any():
+        depth[depth > self.max_depth_m] = 0.0
+        if not (depth > 0).any():  # nothing in range (sky, far background): open3d would abort
             return
         depth_img = o3d.t.geometry.Image(o3d.core.Tensor(depth[..., None]))
         gray = (frame.left_rect.astype(np.float32) / 255.0)[..., None]

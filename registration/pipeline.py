@@ -132,7 +132,8 @@ def register(
     with _progress(progress) as bar:
         surface = _fuse(frames, cfg, times, bar, steps)
         voter = _vote(frames, surface, evidence, cfg, times, bar)
-        defects, cell_class = _measure(flight, frames, surface, voter, evidence, cfg, times)
+        mask = _structure_mask(flight, alignment, cfg)
+        defects, cell_class = _measure(flight, frames, surface, voter, evidence, cfg, times, mask)
         if cfg.relief.enabled:
             _relief(frames, surface, defects, cfg, times, bar)
     edge_cells, found_steps = _geometric(surface, defects, steps, cfg, times, voter.votes.views)
@@ -203,9 +204,42 @@ def _vote(
     return voter
 
 
-def _measure(flight, frames: FrameSource, surface: SurfaceMap, voter: MultiViewVoter, evidence, cfg, times):
+def _structure_mask(flight: FlightLog, alignment, cfg: RegistrationConfig):
+    """The structure the defects must lie on, or None (switched off, no structure.yaml, or a map
+    that is only in the VIO frame)."""
+    from registration.structure_mask import StructureMask, read_structure
+
+    path = flight.structure_path
+    if not cfg.structure.enabled or path is None:
+        return None
+    if alignment.source == "vio":
+        log.info("structure mask off: the map is in the VIO frame, the structure cannot be placed")
+        return None
+    return StructureMask(read_structure(path), cfg.structure.tolerance_m)
+
+
+def _on_structure(regions, surface: SurfaceMap, mask, cfg: RegistrationConfig) -> list:
+    if mask is None:
+        return regions
+    kept = [
+        r
+        for r in regions
+        if np.mean(mask.on_structure(surface.vertices_world[r.cells])) >= cfg.structure.min_share
+    ]
+    if len(kept) < len(regions):
+        log.info(
+            "%d of %d regions off the structure (ground, water, background) dropped",
+            len(regions) - len(kept),
+            len(regions),
+        )
+    return kept
+
+
+def _measure(
+    flight, frames: FrameSource, surface: SurfaceMap, voter: MultiViewVoter, evidence, cfg, times, mask=None
+):
     t0 = time.perf_counter()
-    regions = group_regions(surface, voter.votes, cfg.vote, cfg.regions)
+    regions = _on_structure(group_regions(surface, voter.votes, cfg.vote, cfg.regions), surface, mask, cfg)
     measurer = RegionMeasurer(surface, cfg.measure, frames.cam, cfg.fusion.voxel_m)
     pairs = dict(frames.pairs)
     probs = voter.votes.mean()
