@@ -113,9 +113,14 @@ class TsdfFusion:
         color_img = o3d.t.geometry.Image(o3d.core.Tensor(np.ascontiguousarray(np.repeat(gray, 3, axis=2))))
         extrinsic = o3d.core.Tensor(np.linalg.inv(frame.T_world_rect))
         trunc = self.cfg.sdf_trunc_voxels
-        blocks = self.vbg.compute_unique_block_coordinates(
-            depth_img, self.K, extrinsic, 1.0, self.max_depth_m, trunc
-        )
+        try:
+            blocks = self.vbg.compute_unique_block_coordinates(
+                depth_img, self.K, extrinsic, 1.0, self.max_depth_m, trunc
+            )
+        except RuntimeError as exc:  # open3d aborts when a frame's few valid pixels touch no block
+            if "No block is touched" not in str(exc):
+                raise
+            return
         self.vbg.integrate(blocks, depth_img, color_img, self.K, extrinsic, 1.0, self.max_depth_m, trunc)
         self.frames += 1
         self._cam_centres.append(frame.T_world_rect[:3, 3].copy())

@@ -13,6 +13,7 @@ import numpy as np
 import pymap3d
 import pytest
 
+from bridgescan.pipeline.config import FRAME_STEP
 from flight.config import PLANNER_PRESETS
 
 REDUCED = ["--camera-scale", "0.5", "--elements", "pier1", "--faces", "west"]
@@ -92,10 +93,12 @@ def test_demo_flight_registers_the_true_defects_where_they_are(demo_run, tmp_pat
     saw at its true position."""
     out, _ = demo_run
     oracle = tmp_path / "oracle"
+    config = tmp_path / "registration.yaml"
+    config.write_text(f"depth:\n  frame_step: {FRAME_STEP}\n")  # the frames the pipeline registers
     run = subprocess.run(
         [sys.executable, "-m", "bridgescan", "register", str(out / "log"),
          "--traj", str(out / "traj_slam.tum"), "--detections", "oracle",
-         "--out", str(oracle), "--no-review", "--no-report"],
+         "--out", str(oracle), "--config", str(config), "--no-review", "--no-report"],
         capture_output=True,
         text=True,
         timeout=1200,
