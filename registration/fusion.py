@@ -105,8 +105,7 @@ class TsdfFusion:
     def integrate(self, frame: FrameDepth) -> None:
         o3d = self.o3d
         depth = np.nan_to_num(frame.depth_rect_m, nan=0.0).astype(np.float32)
-        depth[depth > self.max_depth_m] = 0.0
-        if not (depth > 0).any():  # nothing in range (sky, far background): open3d would abort
+        if not (depth > 0).any():
             return
         depth_img = o3d.t.geometry.Image(o3d.core.Tensor(depth[..., None]))
         gray = (frame.left_rect.astype(np.float32) / 255.0)[..., None]
@@ -117,7 +116,7 @@ class TsdfFusion:
             blocks = self.vbg.compute_unique_block_coordinates(
                 depth_img, self.K, extrinsic, 1.0, self.max_depth_m, trunc
             )
-        except RuntimeError as exc:  # open3d aborts when a frame's few valid pixels touch no block
+        except RuntimeError as exc:  # open3d aborts when no valid pixel in range touches a block
             if "No block is touched" not in str(exc):
                 raise
             return

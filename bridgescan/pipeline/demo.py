@@ -46,14 +46,6 @@ class DemoResult:
     def plan_dir(self) -> Path:
         return self.log_dir / "plan"
 
-    @property
-    def seconds(self) -> float:
-        return sum(r.seconds for r in self.stages)
-
-
-def demo_log_dir(out_dir: Path) -> Path:
-    return Path(out_dir) / "log"
-
 
 def run_demo(
     out_dir: Path | str,
@@ -69,24 +61,20 @@ def run_demo(
     cfg = cfg or PipelineConfig()
     out = Outputs(Path(out_dir))
     out.root.mkdir(parents=True, exist_ok=True)
-    log_dir = demo_log_dir(out.root)
-    result = DemoResult(out, log_dir)
+    log_dir = out.root / "log"
     runner = StageRunner(out.root, force=force, on_event=on_event)
-    try:
-        runner.run(
-            Stage(
-                "simulate",
-                lambda: _simulate(log_dir, settings, console),
-                [],
-                [log_dir / "meta.yaml", log_dir / "mav0" / "imu0" / "data.csv"],
-                asdict(settings),
-                "SITL flight of the planned inspection over MAVLink, recorded",
-            )
+    runner.run(
+        Stage(
+            "simulate",
+            lambda: _simulate(log_dir, settings, console),
+            [],
+            [log_dir / "meta.yaml", log_dir / "mav0" / "imu0" / "data.csv"],
+            asdict(settings),
+            "SITL flight of the planned inspection over MAVLink, recorded",
         )
-    finally:
-        result.stages += runner.results
-    result.stages += process(log_dir, out.root, cfg, force=tuple(force), on_event=on_event)
-    return result
+    )
+    stages = runner.results + process(log_dir, out.root, cfg, force=tuple(force), on_event=on_event)
+    return DemoResult(out, log_dir, stages)
 
 
 def _simulate(log_dir: Path, settings: DemoSettings, console) -> None:
@@ -117,7 +105,8 @@ class CoverageSummary:
 
 
 def read_coverage(plan_dir: Path) -> CoverageSummary | None:
-    """Target and covered area of the planned surfaces, from the planner's coverage CSV(s)."""
+    """Target and covered area of the planned surfaces, from the coverage CSV the planner writes beside
+    the plan (`<plan>.coverage.csv`)."""
     files = sorted(Path(plan_dir).glob("*.coverage.csv"))
     if not files:
         return None
