@@ -8,6 +8,8 @@ from typing import Annotated
 
 import typer
 
+from bridgescan.commands.pipeline_cmds import ConfigOption, ForceOption, ModelOption, load_config_or_exit
+
 
 def register(app: typer.Typer) -> None:
     """Add this stage's commands to `app`."""
@@ -31,13 +33,9 @@ def demo_cmd(
     faces: Annotated[
         list[str] | None, typer.Option("--faces", help="only these faces (walls, underside, east, ...)")
     ] = None,
-    config: Annotated[Path | None, typer.Option(help="pipeline YAML (see `bridgescan config show`)")] = None,
-    model: Annotated[
-        Path | None, typer.Option(help="classifier model file (default: the compact model shipped)")
-    ] = None,
-    force: Annotated[
-        list[str] | None, typer.Option(help="rerun this stage even if its inputs are unchanged (repeatable)")
-    ] = None,
+    config: ConfigOption = None,
+    model: ModelOption = None,
+    force: ForceOption = None,
 ) -> None:
     """Fly a simulated bridge inspection and process it: the SITL with the default bridge and its
     defects, the planned inspection flown over MAVLink while recording, then VIO, loop closure,
@@ -48,20 +46,13 @@ def demo_cmd(
     Resumable: a second run reuses every stage whose inputs are unchanged."""
     from rich.console import Console
 
-    from bridgescan.pipeline.config import PipelineConfig
     from bridgescan.pipeline.demo import DEMO_TIME_BUDGET_S, DemoSettings, run_demo
     from bridgescan.pipeline.logs import resumable_run
     from bridgescan.pipeline.process import Outputs
     from bridgescan.pipeline.summary import demo_table, results_table, stage_table
 
     console = Console()
-    try:
-        cfg = PipelineConfig.from_yaml(config)
-    except ValueError as exc:
-        console.print(f"[red]error:[/red] {exc}")
-        raise typer.Exit(2) from exc
-    if model is not None:
-        cfg.model = model
+    cfg = load_config_or_exit(console, config, model)
     settings = DemoSettings(seed, preset, camera_scale, tuple(elements or ()), tuple(faces or ()))
     outputs = Outputs(out)
     t0 = time.perf_counter()

@@ -9,6 +9,30 @@ import typer
 
 config_app = typer.Typer(help="The pipeline configuration (one YAML for every stage).", no_args_is_help=True)
 
+# options shared by `process` and `demo`
+ConfigOption = Annotated[Path | None, typer.Option(help="pipeline YAML (see `bridgescan config show`)")]
+ModelOption = Annotated[
+    Path | None, typer.Option(help="classifier model file (default: the compact model shipped)")
+]
+ForceOption = Annotated[
+    list[str] | None, typer.Option(help="rerun this stage even if its inputs are unchanged (repeatable)")
+]
+
+
+def load_config_or_exit(console, config: Path | None, model: Path | None):
+    """The pipeline configuration from CONFIG (defaults without it), with MODEL over its `model`;
+    a bad file is printed and ends the command with exit code 2."""
+    from bridgescan.pipeline.config import PipelineConfig
+
+    try:
+        cfg = PipelineConfig.from_yaml(config)
+    except ValueError as exc:
+        console.print(f"[red]error:[/red] {exc}")
+        raise typer.Exit(2) from exc
+    if model is not None:
+        cfg.model = model
+    return cfg
+
 
 def register(app: typer.Typer) -> None:
     """Add this stage's commands to `app`."""
@@ -21,13 +45,9 @@ def process_cmd(
         Path, typer.Argument(help="flight log folder (EuRoC/ASL layout: ours or a real dataset)")
     ],
     out: Annotated[Path, typer.Option("--out", "-o", help="output folder")],
-    config: Annotated[Path | None, typer.Option(help="pipeline YAML (see `bridgescan config show`)")] = None,
-    model: Annotated[
-        Path | None, typer.Option(help="classifier model file (default: the shipped one)")
-    ] = None,
-    force: Annotated[
-        list[str] | None, typer.Option(help="rerun this stage even if its inputs are unchanged (repeatable)")
-    ] = None,
+    config: ConfigOption = None,
+    model: ModelOption = None,
+    force: ForceOption = None,
 ) -> None:
     """Run VIO, loop closure, detection, registration, the review recording and the report on LOGDIR.
 
@@ -38,19 +58,12 @@ def process_cmd(
     A stage whose inputs and options are unchanged is skipped, so a stopped run resumes."""
     from rich.console import Console
 
-    from bridgescan.pipeline.config import PipelineConfig
     from bridgescan.pipeline.logs import resumable_run
     from bridgescan.pipeline.process import Outputs, process
     from bridgescan.pipeline.summary import results_table, stage_table
 
     console = Console()
-    try:
-        cfg = PipelineConfig.from_yaml(config)
-    except ValueError as exc:
-        console.print(f"[red]error:[/red] {exc}")
-        raise typer.Exit(2) from exc
-    if model is not None:
-        cfg.model = model
+    cfg = load_config_or_exit(console, config, model)
     outputs = Outputs(out)
     with resumable_run(outputs.log_file, console, out):
         results = process(
