@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pymap3d
 import pytest
+import yaml
 
 from bridgescan.pipeline.config import FRAME_STEP
 from flight.config import PLANNER_PRESETS
@@ -81,8 +82,6 @@ def test_demo_writes_report_recording_and_geojson(demo_run):
 
 
 def _structure(out: Path) -> dict:
-    import yaml
-
     return yaml.safe_load((out / "log" / "structure.yaml").read_text())
 
 

@@ -2,27 +2,11 @@
 a spall): summary, world frame, the defect table with crops from the best views, plots; a missing
 input gives an error naming it."""
 
-import importlib.util
 import re
-import sys
-from pathlib import Path
 
 import pytest
 
 from flightlog import LogError
-
-REPO = Path(__file__).resolve().parents[2]
-
-
-@pytest.fixture(scope="module")
-def outputs_dir(tmp_path_factory):
-    spec = importlib.util.spec_from_file_location(
-        "registration_scans", REPO / "bench" / "registration_scans.py"
-    )
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules["registration_scans"] = mod
-    spec.loader.exec_module(mod)
-    return mod.small_outputs(tmp_path_factory.mktemp("report"))
 
 
 def test_report_has_the_defect_table_and_images(outputs_dir):

@@ -2,29 +2,14 @@
 (a three-frame simulated scan of a spall), accepted by `rerun rrd verify`, in the map's world
 frame; a missing input gives an error naming it."""
 
-import importlib.util
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from flightlog import LogError
-
-REPO = Path(__file__).resolve().parents[2]
-
-
-@pytest.fixture(scope="module")
-def outputs_dir(tmp_path_factory):
-    spec = importlib.util.spec_from_file_location(
-        "registration_scans", REPO / "bench" / "registration_scans.py"
-    )
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules["registration_scans"] = mod
-    spec.loader.exec_module(mod)
-    return mod.small_outputs(tmp_path_factory.mktemp("review"))
 
 
 def test_recording_verifies(outputs_dir, tmp_path):
