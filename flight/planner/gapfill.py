@@ -26,6 +26,7 @@ MAX_CANDIDATES_PER_SEED = 6
 NEIGHBOUR_RADIUS_M = 0.75
 MAX_STRIP_HALF_M = 6.0  # how far a gap strip may run each way from its viewpoint
 STOP_SAMPLE_EVERY = 4  # stop places are looked for at every 4th sample of a strip
+MIN_STRIP_STATIONS = 2  # a strip shorter than a footprint runs at least two trigger distances
 
 
 @dataclass
@@ -38,24 +39,35 @@ class _Line:
     stop: np.ndarray  # (K,) where the vehicle may stop
     yaw: float
     pitch: float
-    half_m: float  # half the sharp footprint: the strip spans at least [-half, half]
+    half_m: float  # half the sharp footprint: the strip spans [-half, half] where it can
+    min_length_m: float  # the shortest useful strip (a few image stations)
 
     def span(self, lo: float, hi: float) -> tuple[float, float] | None:
-        """The shortest stretch [a, b] with stop ends covering [min(lo, -half), max(hi, half)]."""
-        lo, hi = min(lo, -self.half_m), max(hi, self.half_m)
-        left = self.s[self.stop & (self.s <= lo + 1e-9)]
-        right = self.s[self.stop & (self.s >= hi - 1e-9)]
-        if not len(left) or not len(right):
+        """The shortest stretch [a, b] with stop ends covering [min(lo, -half), max(hi, half)],
+        cut to the stretch where the vehicle may stop at all (a strip in a bay shorter than a
+        footprint), or None when that leaves less than `min_length_m` or loses the viewpoint."""
+        stops = self.s[self.stop]
+        if not len(stops):
             return None
-        return float(left.max()), float(right.min())
+        lo = max(min(lo, -self.half_m), float(stops.min()))
+        hi = min(max(hi, self.half_m), float(stops.max()))
+        left = float(stops[stops <= lo + 1e-9].max())
+        right_ok = stops[stops >= max(hi, left + self.min_length_m) - 1e-9]
+        if not len(right_ok):
+            return None
+        right = float(right_ok.min())
+        if left > self.half_m or right < -self.half_m:  # the viewpoint's cell would leave the images
+            return None
+        return left, right
 
     def full_span(self) -> tuple[float, float] | None:
         """The longest stretch with stop ends around the viewpoint."""
         if self.span(0.0, 0.0) is None:
             return None
-        left = self.s[self.stop & (self.s <= -self.half_m + 1e-9)]
-        right = self.s[self.stop & (self.s >= self.half_m - 1e-9)]
-        return float(left.min()), float(right.max())
+        stops = self.s[self.stop]
+        left = stops[stops <= self.half_m + 1e-9].min()
+        right = stops[stops >= -self.half_m - 1e-9].max()
+        return float(left), float(right)
 
 
 def _line(
@@ -71,6 +83,7 @@ def _line(
         d = np.array([tangent[0], tangent[1], 0.0])
         d /= max(np.linalg.norm(d), 1e-9)
     half = 0.5 * fp_w
+    min_length = MIN_STRIP_STATIONS * _trigger_m(ctx, fp_w)
     step = pc.clearance_sample_m  # samples keep min clearance + step: the segments keep half a step more
     s = np.arange(-MAX_STRIP_HALF_M, MAX_STRIP_HALF_M + 1e-9, step)
     centre = int(np.argmin(np.abs(s)))
@@ -86,18 +99,24 @@ def _line(
         stop = np.zeros(hi + 1 - lo, dtype=bool)
         probe = np.unique(np.r_[np.arange(0, hi + 1 - lo, STOP_SAMPLE_EVERY), hi - lo])
         stop[probe] = ctx.feasible(p[lo : hi + 1][probe], own)
-        line = _Line(v, direction, s[lo : hi + 1], stop, yaw, pitch, half)
+        line = _Line(v, direction, s[lo : hi + 1], stop, yaw, pitch, half, min_length)
         if line.full_span() is not None:
             return line
     return None
 
 
+def _trigger_m(ctx: PlanContext, footprint_w_m: float) -> float:
+    pc = ctx.config.planner
+    return max(
+        footprint_w_m * (1.0 - pc.front_overlap),
+        ctx.camera.min_trigger_interval_s * pc.inspection_speed_m_s,
+        0.05,
+    )
+
+
 def _strip(ctx: PlanContext, line: _Line, a: float, b: float, own: frozenset[int]) -> Pass:
     pc = ctx.config.planner
-    fp_w = 2.0 * line.half_m
-    trigger = max(
-        fp_w * (1.0 - pc.front_overlap), ctx.camera.min_trigger_interval_s * pc.inspection_speed_m_s, 0.05
-    )
+    trigger = _trigger_m(ctx, 2.0 * line.half_m)
     return Pass(
         name="gap",
         group="gap",

@@ -16,6 +16,7 @@ from flight import (
     clearance_problems,
     fence_problems,
     flight_path,
+    inspection_20mp_camera,
     plan_inspection,
     read_plan,
     sim_stereo_camera,
@@ -116,18 +117,41 @@ def test_corner_strips_are_out_of_reach(default_plan):
     assert cov.reachable[open_part].mean() >= 0.99
 
 
-def test_every_waypoint_and_segment_keeps_the_clearance(default_plan, default_bridge):
-    rule = FlightConfig().planner.min_clearance_m
-    for s in default_plan.sorties:
+def _assert_keeps_clearance(plan, structure) -> None:
+    rule = plan.ctx.config.planner.min_clearance_m
+    for s in plan.sorties:
         path = s.path()
         # waypoints
-        assert exact_clearance(default_bridge, path).min() >= rule
+        assert exact_clearance(structure, path).min() >= rule
         # segments, sampled every 1 cm with the exact distance
         a, b = path[:-1], path[1:]
         n = np.maximum(2, np.ceil(np.linalg.norm(b - a, axis=1) / 0.01).astype(int) + 1)
         pts = np.vstack([a[i] + (b[i] - a[i]) * np.linspace(0, 1, n[i])[:, None] for i in range(len(a))])
-        assert exact_clearance(default_bridge, pts).min() >= rule - 0.005  # the 1 cm sampling itself
-    assert default_plan.min_clearance_m >= rule
+        assert exact_clearance(structure, pts).min() >= rule - 0.005  # the 1 cm sampling itself
+    assert plan.min_clearance_m >= rule
+
+
+def test_every_waypoint_and_segment_keeps_the_clearance(default_plan, default_bridge):
+    _assert_keeps_clearance(default_plan, default_bridge)
+
+
+@pytest.mark.parametrize("gsd_mm", [1.0, 2.0])
+def test_an_inspection_camera_plan_covers_95_percent_of_the_target(default_bridge, gsd_mm):
+    """With a 20 MP inspection camera (f = 3648 px) at 1 mm/px (a 0.3 mm crack spans a third of a
+    pixel: visible as a dark line) and 2 mm/px, every target cell is reachable; the plan images
+    >= 95% of the whole target surface with >= 2 views, inner girder webs and bays included
+    (strips between the diaphragms are shorter than a footprint), and keeps the clearance."""
+    cfg = FlightConfig()
+    cfg.planner.gsd_mm = gsd_mm
+    plan = plan_inspection(default_bridge, inspection_20mp_camera(), cfg)
+    cov = plan.coverage
+    assert cov.min_views == 2 and cov.gsd_m == pytest.approx(gsd_mm / 1000)
+    assert cov.reachable_m2 == pytest.approx(cov.total_m2)
+    assert cov.coverage_of_total >= 0.95
+    rows = {r.name: r for r in cov.per_surface()}
+    for name in ("girder1 walls", "girder2 walls", "deck underside"):
+        assert rows[name].coverage_of_total >= 0.9, name
+    _assert_keeps_clearance(plan, default_bridge)
 
 
 def test_mission_files_pass_the_safety_checks(default_plan, default_bridge, tmp_path):
