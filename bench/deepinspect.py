@@ -359,15 +359,16 @@ def make_sim_logs(
 
 # ------------------------------------------------------------------------------ the demo model
 def bench_demo_model(args, work: Path) -> dict:
-    """The shipped compact model: trained on CSSC (FVGG soft targets with --teacher), then fine-tuned on
-    simulated field patches;
-    CSSC-only vs CSSC+sim measured on the frames of a held-out simulated world (same run)."""
+    """The shipped compact model: trained on CSSC (FVGG soft targets with --teacher), fine-tuned on
+    simulated field patches (the rule's cuts), then on the detector's own windows of the same worlds;
+    each stage measured on the CSSC test split and the frames of a held-out simulated world (same run)."""
     from deepinspect.checkpoint import DEFAULT_MODEL
     from deepinspect.config import (
         BuildConfig,
         DetectConfig,
         FromSimConfig,
         ImportConfig,
+        SimWindowsConfig,
         SplitConfig,
         TrainConfig,
         load_config,
@@ -377,6 +378,7 @@ def bench_demo_model(args, work: Path) -> dict:
     from deepinspect.evaluate import evaluate
     from deepinspect.frame_eval import evaluate_frames
     from deepinspect.fromsim import build_from_sim
+    from deepinspect.simwindows import build_window_set
     from deepinspect.split import split_manifest
     from deepinspect.train import train
 
@@ -415,12 +417,28 @@ def bench_demo_model(args, work: Path) -> dict:
             TrainConfig, configs / "compact_sim_finetune.yaml", threads=args.threads, init_from=cssc_only
         )
         train([cssc, sim_train], tuned, stage2)
+    # stage 3: the detector's own windows of the training worlds (plain concrete and background are
+    # most of a flight's windows; the rule's random cuts have few and easy ones)
+    window_logs = make_sim_logs(
+        work / "simlogs", args.window_seeds, args.sim_frames, (1.0, 3.5), args.threads
+    )
+    windows = work / "sim_windows" / "manifest.csv"
+    if not windows.is_file():
+        res = build_window_set(window_logs, windows.parent, SimWindowsConfig())
+        split_manifest(res.manifest, SplitConfig(fractions=(0.85, 0.15, 0.0), seed=0)).write(windows)
+    shipped = work / "compact_sim_windows.pt"
+    if not shipped.is_file():
+        stage3 = load_config(
+            TrainConfig, configs / "compact_sim_windows.yaml", threads=args.threads, init_from=tuned
+        )
+        train([cssc, windows], shipped, stage3)
     train_wall, train_cpu = time.time() - t0, cpu_s() - c0
     frame_sets = {f"views seed {args.sim_test_seed}": held_out}
     if args.flight_log is not None:
         frame_sets[f"flight {Path(args.flight_log).name}"] = [Path(args.flight_log)]
     rows = []
-    for name, path in (("CSSC only", cssc_only), ("CSSC + sim", tuned)):
+    models = (("CSSC only", cssc_only), ("CSSC + sim cuts", tuned), ("+ sim windows (shipped)", shipped))
+    for name, path in models:
         row = {"model": name, "path": str(path)}
         m = evaluate(path, [cssc]).metrics
         row["cssc_test"] = {k: m[k] for k in ("accuracy", "mean_class_accuracy", "n")}
@@ -463,7 +481,7 @@ def bench_demo_model(args, work: Path) -> dict:
             )
         table.append(line)
     _table(
-        f"Compact model: CSSC only vs CSSC + sim (held-out worlds, same run; train {train_wall:.0f} s)",
+        f"Compact model by stage (held-out worlds, same run; train {train_wall:.0f} s)",
         header,
         table,
     )
@@ -473,7 +491,7 @@ def bench_demo_model(args, work: Path) -> dict:
         from deepinspect.checkpoint import record_metrics
 
         DEFAULT_MODEL.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copy(tuned, DEFAULT_MODEL)
+        shutil.copy(shipped, DEFAULT_MODEL)
         held_out_desc = {
             "sim_test_seed": args.sim_test_seed,
             "sim_train_seeds": list(args.sim_seeds),
@@ -481,7 +499,7 @@ def bench_demo_model(args, work: Path) -> dict:
             "note": "CSSC test = source-photo test split; sim = a simulated world not trained on",
         }
         record_metrics(DEFAULT_MODEL, "held_out", {**held_out_desc, "models": rows})
-        print(f"installed {tuned} as {DEFAULT_MODEL} (held-out metrics recorded in it)")
+        print(f"installed {shipped} as {DEFAULT_MODEL} (held-out metrics recorded in it)")
     return {"rows": rows, "train_wall_s": train_wall, "train_cpu_s": train_cpu}
 
 
@@ -501,6 +519,12 @@ def main() -> int:
     ap.add_argument("--teacher", type=Path, default=None, help="FVGG for the demo model's soft targets")
     ap.add_argument("--sim-seeds", type=lambda s: [int(v) for v in s.split(",")], default=[1, 2, 3, 4])
     ap.add_argument("--sim-test-seed", type=int, default=5)
+    ap.add_argument(
+        "--window-seeds",
+        type=lambda s: [int(v) for v in s.split(",")],
+        default=[1, 2, 3, 4, 6, 7, 8, 9, 10, 11, 12, 13],
+        help="worlds whose views give the detector-window set (stage 3)",
+    )
     ap.add_argument("--sim-frames", type=int, default=120, help="rendered views per world")
     ap.add_argument("--install", action="store_true", help="copy the tuned model to deepinspect/assets/")
     ap.add_argument("--flight-log", type=Path, default=None, help="a flown simulated log to evaluate on too")

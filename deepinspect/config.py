@@ -117,6 +117,8 @@ class TrainConfig(_Config):
     weight_decay: float = 5e-4
     optimizer: Literal["sgd", "adam"] = "sgd"
     balance_classes: bool = True
+    # with balance_classes: each class's share of a batch (None: equal shares)
+    class_shares: dict[str, float] | None = None
     seed: int = 0
     split: SplitConfig = Field(default_factory=SplitConfig)
     augment: AugmentConfig = Field(default_factory=AugmentConfig)
@@ -151,6 +153,26 @@ class DetectConfig(_Config):
     camera: str = "cam0"
     threads: int = 2
     precision: Literal["fp32", "bf16"] = "fp32"
+
+
+class SimWindowsConfig(_Config):
+    """The detector's own windows on simulated logs (`dataset from-sim --windows`): every window
+    the dense pass sees at its depth-dependent scale, labelled by the rule on its frame box. Plain
+    concrete, sky and ground are ~95% of the windows of a flight; only a share of them is kept."""
+
+    camera: str = "cam0"
+    frame_step: int = Field(4, ge=1)
+    segment_s: float = Field(10.0, gt=0.0)  # frames of one log within this time form one source
+    rule_k: float = Field(0.04, gt=0.0, lt=1.0)  # the 100x100 value: a window is one sub-image
+    negative_fraction: float = Field(0.05, gt=0.0, le=1.0)  # no_defect windows kept, at random
+    window_px: int = Field(64, ge=8)  # the compact net's window
+    stride_px: int = Field(16, ge=1)
+    # each frame also as a camera of this fraction of the resolution would see it (area-downscaled
+    # image, a coarse pixel labelled by any defect it holds, nearest depth, focal length scaled):
+    # 0.5 is the demo's camera
+    frame_scales: tuple[float, ...] = (1.0, 0.5)
+    seed: int = 0
+    detect: DetectConfig = Field(default_factory=DetectConfig)
 
 
 def load_config(cls: type[M], path: Path | str | None = None, **overrides) -> M:

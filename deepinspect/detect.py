@@ -4,6 +4,7 @@ with an overlay image sequence or video on request."""
 from __future__ import annotations
 
 import logging
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -21,6 +22,53 @@ from deepinspect.scale import fill_depth, scale_bands
 from flightlog import FlightLog, LogError
 
 log = logging.getLogger("deepinspect")
+
+
+@dataclass
+class ScaledPart:
+    """The part of a frame one scale band serves, rescaled so a window of `window_m` spans the net."""
+
+    image: np.ndarray  # the rescaled part
+    x0_px: int  # its top-left corner in the frame
+    y0_px: int
+    sx: float  # rescaled / original, per axis
+    sy: float
+    band_mask: np.ndarray  # (H, W) frame pixels of this band
+
+    def window_box(self, x0: int, y0: int, net_px: int) -> tuple[int, int, int, int] | None:
+        """The frame box (x, y, w, h) of the net window at (x0, y0) of the rescaled part, or None
+        when its centre belongs to another band."""
+        H, W = self.band_mask.shape
+        cx = min(W - 1, self.x0_px + int((x0 + net_px / 2) / self.sx))
+        cy = min(H - 1, self.y0_px + int((y0 + net_px / 2) / self.sy))
+        if not self.band_mask[cy, cx]:
+            return None
+        x, y = self.x0_px + round(x0 / self.sx), self.y0_px + round(y0 / self.sy)
+        return x, y, min(W - x, round(net_px / self.sx)), min(H - y, round(net_px / self.sy))
+
+
+def scaled_parts(
+    image: np.ndarray, depth_m: np.ndarray, focal_px: float, net_px: int, cfg: DetectConfig
+) -> Iterator[ScaledPart]:
+    """Per scale band of the (hole-free) depth map, the part of the frame it serves (plus a window
+    of margin), rescaled; parts smaller than the net window are left out."""
+    import cv2
+
+    H, W = image.shape[:2]
+    for band in scale_bands(depth_m, focal_px, net_px, cfg):
+        ys, xs = np.nonzero(band.mask)
+        margin = int(np.ceil(net_px / band.scale))
+        bx0, by0 = max(0, xs.min() - margin), max(0, ys.min() - margin)
+        bx1, by1 = min(W, xs.max() + 1 + margin), min(H, ys.max() + 1 + margin)
+        part = image[by0:by1, bx0:bx1]
+        size = (max(1, round(part.shape[1] * band.scale)), max(1, round(part.shape[0] * band.scale)))
+        interp = cv2.INTER_AREA if band.scale < 1.0 else cv2.INTER_LINEAR
+        scaled = cv2.resize(part, size, interpolation=interp)
+        if scaled.shape[0] < net_px or scaled.shape[1] < net_px:
+            continue
+        yield ScaledPart(
+            scaled, int(bx0), int(by0), size[0] / part.shape[1], size[1] / part.shape[0], band.mask
+        )
 
 
 class Detector:
@@ -47,38 +95,19 @@ class Detector:
         camera: str = "cam0",
     ) -> FrameDetections:
         """Windows covering `window_m` at each part's depth (planned standoff where depth is unknown)."""
-        import cv2
-
         if image.ndim not in (2, 3):
             raise ValueError(f"frame at t_ns={t_ns}: expected a gray or RGB image, got shape {image.shape}")
         H, W = image.shape[:2]
         depth = fill_depth(depth_m, (H, W), self.cfg.standoff_m)
         net = self.dense.window_px
         windows: list[Window] = []
-        for band in scale_bands(depth, focal_px, net, self.cfg):
-            # only the part of the frame this band serves (plus a window of margin) is rescaled and run
-            ys, xs = np.nonzero(band.mask)
-            margin = int(np.ceil(net / band.scale))
-            bx0, by0 = max(0, xs.min() - margin), max(0, ys.min() - margin)
-            bx1, by1 = min(W, xs.max() + 1 + margin), min(H, ys.max() + 1 + margin)
-            part = image[by0:by1, bx0:bx1]
-            size = (max(1, round(part.shape[1] * band.scale)), max(1, round(part.shape[0] * band.scale)))
-            interp = cv2.INTER_AREA if band.scale < 1.0 else cv2.INTER_LINEAR
-            scaled = cv2.resize(part, size, interpolation=interp)
-            probs, grid = self.dense.prob_map(to_tensor(scaled))
-            if probs.size == 0:
-                continue
-            sx, sy = size[0] / part.shape[1], size[1] / part.shape[0]
+        for part in scaled_parts(image, depth, focal_px, net, self.cfg):
+            probs, grid = self.dense.prob_map(to_tensor(part.image))
             for i, y0 in enumerate(grid.y0):
                 for j, x0 in enumerate(grid.x0):
-                    cx = min(W - 1, bx0 + int((x0 + net / 2) / sx))
-                    cy = min(H - 1, by0 + int((y0 + net / 2) / sy))
-                    if not band.mask[cy, cx]:
-                        continue
-                    x, y = bx0 + round(x0 / sx), by0 + round(y0 / sy)
-                    w = min(W - x, round(net / sx))
-                    h = min(H - y, round(net / sy))
-                    windows.append(Window(x, y, w, h, [float(v) for v in probs[i, j]]))
+                    box = part.window_box(int(x0), int(y0), net)
+                    if box is not None:
+                        windows.append(Window(*box, [float(v) for v in probs[i, j]]))
         med = float(np.median(depth))
         win_px = round(focal_px * self.cfg.window_m / med)
         stride_px = round(win_px * self.dense.stride_px / net)

@@ -103,17 +103,23 @@ def cap_per_source(samples: list[Sample], cap: int | None, seed: int) -> list[Sa
 class BalancedSampler:
     """Batches with every class equally likely (when `balance`), seeded and resumable."""
 
-    def __init__(self, labels: np.ndarray, n_classes: int, balance: bool, seed: int):
+    def __init__(
+        self, labels: np.ndarray, n_classes: int, balance: bool, seed: int, shares: np.ndarray | None = None
+    ):
         self.labels = labels
         self.rng = np.random.default_rng(seed)
         self.by_class = [np.flatnonzero(labels == c) for c in range(n_classes)]
         self.present = [c for c in range(n_classes) if len(self.by_class[c])]
         self.balance = balance
+        self.shares = None  # equal shares
+        if shares is not None:
+            w = np.asarray(shares, dtype=np.float64)[self.present]
+            self.shares = w / w.sum()
 
     def batch(self, n: int) -> np.ndarray:
         if not self.balance:
             return self.rng.integers(0, len(self.labels), size=n)
-        cls = self.rng.choice(self.present, size=n)
+        cls = self.rng.choice(self.present, size=n, p=self.shares)
         return np.array([self.by_class[c][self.rng.integers(len(self.by_class[c]))] for c in cls])
 
     def state(self) -> dict:
@@ -209,7 +215,9 @@ def train_fvgg(data: TrainData, out: Path, cfg: TrainConfig, resume: bool = True
 
     params = model.trainable_parameters()
     opt = _optimizer(params, cfg)
-    sampler = BalancedSampler(y_train, model.n_classes, cfg.balance_classes, cfg.seed)
+    sampler = BalancedSampler(
+        y_train, model.n_classes, cfg.balance_classes, cfg.seed, _class_shares(cfg, _classes())
+    )
     variant_rng = np.random.default_rng([cfg.seed, 7])
     history: list[dict] = []
     start = 0
@@ -283,6 +291,15 @@ def train_fvgg(data: TrainData, out: Path, cfg: TrainConfig, resume: bool = True
     save_model(out, model, info)
     resume_path.unlink(missing_ok=True)
     return model, info
+
+
+def _class_shares(cfg: TrainConfig, classes: tuple[str, ...]) -> np.ndarray | None:
+    if cfg.class_shares is None:
+        return None
+    unknown = sorted(set(cfg.class_shares) - set(classes))
+    if unknown:
+        raise ValueError(f"class_shares: unknown class(es) {unknown}; classes are {list(classes)}")
+    return np.array([float(cfg.class_shares.get(c, 0.0)) for c in classes])
 
 
 def _classes() -> tuple[str, ...]:
@@ -406,7 +423,9 @@ def train_compact(
     if cfg.teacher is not None:
         soft = teacher_probs(cfg.teacher, data.train, cfg, data.train + data.val + data.test)
     opt = _optimizer(model.parameters(), cfg)
-    sampler = BalancedSampler(y_train, model.n_classes, cfg.balance_classes, cfg.seed)
+    sampler = BalancedSampler(
+        y_train, model.n_classes, cfg.balance_classes, cfg.seed, _class_shares(cfg, _classes())
+    )
     aug_rng = np.random.default_rng([cfg.seed, 11])
     history: list[dict] = []
     start = 0

@@ -112,22 +112,34 @@ def dataset_build(
 def dataset_from_sim(
     logs: Annotated[list[Path], typer.Argument(help="simulated flight logs (with mav0/label0)")],
     out: Annotated[Path, typer.Option("--out", "-o", help="folder for the sub-images and manifest.csv")],
-    config: Annotated[Path | None, typer.Option(help="FromSimConfig YAML")] = None,
+    config: Annotated[
+        Path | None, typer.Option(help="FromSimConfig (or, with --windows, SimWindowsConfig) YAML")
+    ] = None,
     frame_step: Annotated[int | None, typer.Option(help="use every n-th frame")] = None,
+    windows: Annotated[
+        bool, typer.Option("--windows", help="the detector's own windows instead of the rule's random cuts")
+    ] = False,
 ) -> None:
-    """Field data from simulated logs and their ground-truth label images, by the paper's rule."""
-    from deepinspect.config import FromSimConfig, load_config
+    """Field data from simulated logs and their ground-truth label images, by the paper's rule
+    (random cuts), or as the detector's windows (--windows)."""
+    from deepinspect.config import FromSimConfig, SimWindowsConfig, load_config
     from deepinspect.fromsim import build_from_sim
+    from deepinspect.simwindows import build_window_set
     from flightlog import LogError
 
     try:
-        cfg = load_config(FromSimConfig, config, frame_step=frame_step)
-        res = build_from_sim(list(logs), out, cfg)
+        if windows:
+            res = build_window_set(
+                list(logs), out, load_config(SimWindowsConfig, config, frame_step=frame_step)
+            )
+        else:
+            res = build_from_sim(list(logs), out, load_config(FromSimConfig, config, frame_step=frame_step))
         res.manifest.check_classes(out)
     except (ValueError, LogError) as exc:
         _fail(exc)
     path = res.manifest.write(out / "manifest.csv")
-    typer.echo(f"{path}: {len(res.manifest)} sub-images {dict(res.manifest.counts())}; cuts {res.counts}")
+    what = "windows" if windows else "cuts"
+    typer.echo(f"{path}: {len(res.manifest)} sub-images {dict(res.manifest.counts())}; {what} {res.counts}")
     _print_skipped(res.skipped, path)
 
 

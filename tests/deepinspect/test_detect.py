@@ -114,7 +114,10 @@ def test_default_model_is_shipped_and_used_when_no_path_is_given(caplog):
     with caplog.at_level("INFO", logger="deepinspect"):
         det = Detector(None)
     assert "shipped default" in caplog.text
-    assert det.info.arch == "compact" and det.info.metrics["test"]["accuracy"] > 0.6
+    assert det.info.arch == "compact" and det.info.metrics["test"]["accuracy"] > 0.6  # CSSC, by photo
+    # on a simulated world it was not trained on, most plain concrete (and background) stays plain
+    held_out = det.info.metrics["held_out_sim_windows"]["per_class"]
+    assert held_out["no_defect"]["recall"] > 0.8 and held_out["spalling"]["recall"] > 0.4
     _model, info = load_model(None)
     assert info.path == DEFAULT_MODEL
 

@@ -1,0 +1,130 @@
+"""Field data as the detector sees it: the dense pass's own windows on simulated logs.
+
+`dataset from-sim` cuts random sub-images by the paper's rule, which gives few and easy negatives:
+a model tuned on them flagged ~80% of the plain-concrete windows of a held-out simulated world.
+Here every window of every `frame_step`-th frame is taken exactly as `Detector.detect` crops it
+(the frame rescaled per depth band so a window covers `window_m` on the surface,
+`deepinspect.detect.scaled_parts`), labelled by the rule on its frame box against the ground-truth
+label image (`frame_eval.window_truth`; windows the rule drops are left out), and a random
+`negative_fraction` of the no_defect windows (sky, ground, shadowed and over-exposed concrete
+included) is kept with every defect window. Frames of one log within `segment_s` form one source.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from deepinspect.build import BuildResult
+from deepinspect.config import SimWindowsConfig
+from deepinspect.detect import scaled_parts
+from deepinspect.frame_eval import window_truth
+from deepinspect.manifest import Manifest, Sample
+from deepinspect.progress import track
+from deepinspect.scale import fill_depth
+from flightlog import DEFECT_CLASSES, FlightLog, LogError
+
+
+def _frame_windows(
+    image: np.ndarray, depth_m: np.ndarray | None, focal_px: float, cfg: SimWindowsConfig
+) -> tuple[list[np.ndarray], np.ndarray]:
+    """Net-sized crops of the rescaled frame and their frame boxes (x, y, w, h)."""
+    net, step = cfg.window_px, cfg.stride_px
+    depth = fill_depth(depth_m, image.shape[:2], cfg.detect.standoff_m)
+    crops, boxes = [], []
+    for part in scaled_parts(image, depth, focal_px, net, cfg.detect):
+        h, w = part.image.shape[:2]
+        for y0 in range(0, h - net + 1, step):
+            for x0 in range(0, w - net + 1, step):
+                box = part.window_box(x0, y0, net)
+                if box is not None:
+                    crops.append(part.image[y0 : y0 + net, x0 : x0 + net])
+                    boxes.append(box)
+    return crops, np.array(boxes, dtype=np.int64).reshape(-1, 4)
+
+
+def _at_scale(
+    image: np.ndarray, ids: np.ndarray, depth_m: np.ndarray | None, scale: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """The frame, its label image and depth as a camera of `scale` times the resolution sees them
+    (a thin crack darkens the whole coarser pixel it crosses, so that pixel is labelled crack)."""
+    import cv2
+
+    if scale == 1.0:
+        return image, ids, depth_m
+    H, W = ids.shape
+    size = (max(1, round(W * scale)), max(1, round(H * scale)))
+    img = cv2.resize(image, size, interpolation=cv2.INTER_AREA)
+    lab = np.zeros((size[1], size[0]), ids.dtype)
+    for c in range(1, len(DEFECT_CLASSES)):  # a pixel holding any of a defect is that defect (spalling wins)
+        lab[cv2.resize((ids == c).astype(np.uint8), size, interpolation=cv2.INTER_AREA) > 0] = c
+    dep = None if depth_m is None else cv2.resize(depth_m, size, interpolation=cv2.INTER_NEAREST)
+    return img, lab, dep
+
+
+def build_window_set(
+    log_dirs: list[Path], out: Path | str, cfg: SimWindowsConfig | None = None
+) -> BuildResult:
+    """Window crops of every log under out/<class>/, and their manifest (not yet written)."""
+    import cv2
+
+    cfg = cfg or SimWindowsConfig()
+    out = Path(out)
+    rng = np.random.default_rng(cfg.seed)
+    result = BuildResult(Manifest())
+    tally = {"windows": 0, "positive": 0, "negative_kept": 0, "dropped_by_rule": 0}
+    for d in log_dirs:
+        log = FlightLog.open(d)
+        labels = log.label_stream(cfg.camera)
+        if labels is None:
+            raise LogError(
+                log.mav0 / ("label" + cfg.camera.removeprefix("cam")), "this log has no label images"
+            )
+        cams = log.images(cfg.camera)
+        focal_px = log.camera(cfg.camera).intrinsics[0]
+        name = Path(log.root).resolve().name
+        t0 = int(cams.t_ns[0]) if len(cams) else 0
+        for i in track(range(0, len(cams), cfg.frame_step), f"windows {name}"):
+            t = int(cams.t_ns[i])
+            try:
+                image = cams.read(i)
+                ids = log.read_labels(cfg.camera, t)
+            except LogError as exc:
+                result.skipped.append((exc.path, str(exc)))
+                continue
+            if ids is None or ids.shape != image.shape[:2]:
+                result.skipped.append((cams.path(i), "label image missing or of another size than the frame"))
+                continue
+            depth_m = log.read_depth_m(cfg.camera, t)
+            for scale in cfg.frame_scales:
+                img_s, ids_s, depth_s = _at_scale(image, ids, depth_m, scale)
+                crops, boxes = _frame_windows(img_s, depth_s, focal_px * scale, cfg)
+                truth = window_truth(ids_s, boxes, cfg.rule_k)
+                keep = (truth > 0) | ((truth == 0) & (rng.random(len(truth)) < cfg.negative_fraction))
+                tally["windows"] += len(truth)
+                tally["positive"] += int((truth > 0).sum())
+                tally["negative_kept"] += int(((truth == 0) & keep).sum())
+                tally["dropped_by_rule"] += int((truth < 0).sum())
+                source = f"sim:{name}:{(t - t0) // int(cfg.segment_s * 1e9):04d}"
+                for k in np.flatnonzero(keep):
+                    label = DEFECT_CLASSES[int(truth[k])]
+                    x, y, w = (int(v) for v in boxes[k][:3])
+                    path = out / label / f"{name}_{t}_s{scale:g}_{x}_{y}_{w}.png"
+                    path.parent.mkdir(parents=True, exist_ok=True)
+                    crop = crops[k] if crops[k].ndim == 2 else cv2.cvtColor(crops[k], cv2.COLOR_RGB2BGR)
+                    if not cv2.imwrite(str(path), crop):
+                        raise OSError(f"{path}: could not write window")
+                    result.manifest.samples.append(
+                        Sample(
+                            path.resolve(),
+                            label,
+                            source,
+                            cfg.window_px,
+                            cfg.window_px,
+                            "",
+                            f"window{w}@{scale:g}",
+                        )
+                    )
+    result.counts = tally
+    return result
