@@ -268,11 +268,13 @@ def train_cmd(
         _, info = train(data, out, cfg, resplit=split_by is not None, resume=resume)
     except (ValueError, FileNotFoundError) as exc:
         _fail(exc)
-    test = info.metrics.get("test", {})
-    typer.echo(
-        f"{out}: {info.arch}, test accuracy {test.get('accuracy', float('nan')):.2%}, mean class accuracy "
-        f"{test.get('mean_class_accuracy', float('nan')):.2%}, thresholds {info.thresholds}"
+    test = info.metrics.get("test")
+    scores = (
+        f"test accuracy {test['accuracy']:.2%}, mean class accuracy {test['mean_class_accuracy']:.2%}"
+        if test
+        else "no test split (evaluate it with `bridgescan evaluate`)"
     )
+    typer.echo(f"{out}: {info.arch}, {scores}, thresholds {info.thresholds}")
 
 
 def evaluate_cmd(
