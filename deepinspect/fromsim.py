@@ -12,6 +12,7 @@ different sources.
 from __future__ import annotations
 
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -22,42 +23,59 @@ from deepinspect.labels import LabelledImage, masks_from_class_ids
 from flightlog import FlightLog, LogError
 
 
-def sim_frames(
-    log_dir: Path | str, cfg: FromSimConfig, issues: list[tuple[Path, str]]
-) -> Iterator[LabelledImage]:
-    """Labelled frames of one log (a frame whose image or label image is unreadable is skipped and listed)."""
-    log = FlightLog.open(log_dir)
-    labels = log.label_stream(cfg.camera)
+@dataclass
+class SimFrame:
+    """One labelled frame of a simulated log."""
+
+    index: int  # in the camera stream
+    t_ns: int
+    image_path: Path
+    image: np.ndarray
+    ids: np.ndarray  # (H, W) class ids (0 no_defect, 1 crack, 2 spalling)
+    source: str  # sim:<log>:<segment>: frames within `segment_s` show the same surface
+
+
+def labelled_frames(
+    log: FlightLog, camera: str, frame_step: int, segment_s: float, issues: list[tuple[Path, str]]
+) -> Iterator[SimFrame]:
+    """Every `frame_step`-th frame of `log` that has a label image (an unreadable image or label
+    image, or one of another size than the frame, is skipped and listed in `issues`)."""
+    labels = log.label_stream(camera)
     if labels is None:
-        raise LogError(log.mav0 / ("label" + cfg.camera.removeprefix("cam")), "this log has no label images")
-    cams = log.images(cfg.camera)
-    focal_px = log.camera(cfg.camera).intrinsics[0]
+        raise LogError(log.mav0 / ("label" + camera.removeprefix("cam")), "this log has no label images")
+    cams = log.images(camera)
     name = Path(log.root).resolve().name
     t0 = int(cams.t_ns[0]) if len(cams) else 0
-    for i in range(0, len(cams), cfg.frame_step):
+    for i in range(0, len(cams), frame_step):
         t = int(cams.t_ns[i])
         j = labels.index_of(t)
         if j is None:
             continue
         try:
             img = cams.read(i)
-            ids = log.read_labels(cfg.camera, t)
+            ids = log.read_labels(camera, t)
         except LogError as exc:
             issues.append((exc.path, str(exc)))
             continue
         if ids is None or ids.shape != img.shape[:2]:
             issues.append((labels.path(j), "label image missing or of another size than the frame"))
             continue
-        masks = masks_from_class_ids(ids)
+        segment = (t - t0) // int(segment_s * 1e9)
+        yield SimFrame(i, t, cams.path(i), img, ids, f"sim:{name}:{segment:04d}")
+
+
+def sim_frames(
+    log_dir: Path | str, cfg: FromSimConfig, issues: list[tuple[Path, str]]
+) -> Iterator[LabelledImage]:
+    """Labelled frames of one log (a frame whose image or label image is unreadable is skipped and listed)."""
+    log = FlightLog.open(log_dir)
+    focal_px = log.camera(cfg.camera).intrinsics[0]
+    for f in labelled_frames(log, cfg.camera, cfg.frame_step, cfg.segment_s, issues):
+        masks = masks_from_class_ids(f.ids)
         if sum(int(m.sum()) for m in masks.values()) < cfg.min_defect_pixels:
             masks = {}
-        segment = (t - t0) // int(cfg.segment_s * 1e9)
         yield LabelledImage(
-            cams.path(i),
-            f"sim:{name}:{segment:04d}",
-            masks,
-            image=img,
-            k_of_size=_sizes_px(log, cfg, t, focal_px),
+            f.image_path, f.source, masks, image=f.image, k_of_size=_sizes_px(log, cfg, f.t_ns, focal_px)
         )
 
 

@@ -20,10 +20,11 @@ from deepinspect.build import BuildResult
 from deepinspect.config import SimWindowsConfig
 from deepinspect.detect import scaled_parts
 from deepinspect.frame_eval import window_truth
+from deepinspect.fromsim import labelled_frames
 from deepinspect.manifest import Manifest, Sample
 from deepinspect.progress import track
 from deepinspect.scale import fill_depth
-from flightlog import DEFECT_CLASSES, FlightLog, LogError
+from flightlog import DEFECT_CLASSES, FlightLog
 
 
 def _frame_windows(
@@ -76,29 +77,14 @@ def build_window_set(
     tally = {"windows": 0, "positive": 0, "negative_kept": 0, "dropped_by_rule": 0}
     for d in log_dirs:
         log = FlightLog.open(d)
-        labels = log.label_stream(cfg.camera)
-        if labels is None:
-            raise LogError(
-                log.mav0 / ("label" + cfg.camera.removeprefix("cam")), "this log has no label images"
-            )
-        cams = log.images(cfg.camera)
         focal_px = log.camera(cfg.camera).intrinsics[0]
         name = Path(log.root).resolve().name
-        t0 = int(cams.t_ns[0]) if len(cams) else 0
-        for i in track(range(0, len(cams), cfg.frame_step), f"windows {name}"):
-            t = int(cams.t_ns[i])
-            try:
-                image = cams.read(i)
-                ids = log.read_labels(cfg.camera, t)
-            except LogError as exc:
-                result.skipped.append((exc.path, str(exc)))
-                continue
-            if ids is None or ids.shape != image.shape[:2]:
-                result.skipped.append((cams.path(i), "label image missing or of another size than the frame"))
-                continue
-            depth_m = log.read_depth_m(cfg.camera, t)
+        frames = labelled_frames(log, cfg.camera, cfg.frame_step, cfg.segment_s, result.skipped)
+        total = int(np.ceil(len(log.images(cfg.camera)) / cfg.frame_step))
+        for f in track(frames, f"windows {name}", total=total):
+            depth_m = log.read_depth_m(cfg.camera, f.t_ns)
             for scale in cfg.frame_scales:
-                img_s, ids_s, depth_s = _at_scale(image, ids, depth_m, scale)
+                img_s, ids_s, depth_s = _at_scale(f.image, f.ids, depth_m, scale)
                 crops, boxes = _frame_windows(img_s, depth_s, focal_px * scale, cfg)
                 truth = window_truth(ids_s, boxes, cfg.rule_k)
                 keep = (truth > 0) | ((truth == 0) & (rng.random(len(truth)) < cfg.negative_fraction))
@@ -106,11 +92,10 @@ def build_window_set(
                 tally["positive"] += int((truth > 0).sum())
                 tally["negative_kept"] += int(((truth == 0) & keep).sum())
                 tally["dropped_by_rule"] += int((truth < 0).sum())
-                source = f"sim:{name}:{(t - t0) // int(cfg.segment_s * 1e9):04d}"
                 for k in np.flatnonzero(keep):
                     label = DEFECT_CLASSES[int(truth[k])]
                     x, y, w = (int(v) for v in boxes[k][:3])
-                    path = out / label / f"{name}_{t}_s{scale:g}_{x}_{y}_{w}.png"
+                    path = out / label / f"{name}_{f.t_ns}_s{scale:g}_{x}_{y}_{w}.png"
                     path.parent.mkdir(parents=True, exist_ok=True)
                     crop = crops[k] if crops[k].ndim == 2 else cv2.cvtColor(crops[k], cv2.COLOR_RGB2BGR)
                     if not cv2.imwrite(str(path), crop):
@@ -119,7 +104,7 @@ def build_window_set(
                         Sample(
                             path.resolve(),
                             label,
-                            source,
+                            f.source,
                             cfg.window_px,
                             cfg.window_px,
                             "",
