@@ -49,6 +49,7 @@ class VoteConfig(_Model):
     max_incidence_rad: float = Field(1.2, gt=0.0)  # grazing views are not counted
     max_range_m: float = Field(4.0, gt=0.0)
     crack_min_fraction: float = Field(0.3, gt=0.0, le=1.0)  # share of views with crack pixels on a cell
+    spall_min_fraction: float = Field(0.5, gt=0.0, le=1.0)  # mean share of a cell's rays on a cavity
 
 
 class RegionConfig(_Model):
@@ -58,6 +59,11 @@ class RegionConfig(_Model):
     min_area_m2: dict[str, float] = Field(default_factory=lambda: {"crack": 0.0, "spalling": 0.0006})
     min_cells: dict[str, int] = Field(default_factory=lambda: {"crack": 4, "spalling": 6})
     min_crack_length_m: float = Field(0.05, ge=0.0)
+    # classes whose groups of fine pixels alone (no cell the vote decided) are not regions
+    fine_needs_votes: tuple[str, ...] = ("spalling", "crack")
+    # classes whose groups without fine pixels (the classifier's windows alone: no crack line, no
+    # cavity in any view) are not regions
+    require_fine: tuple[str, ...] = ("spalling", "crack")
 
 
 class CrackWidthConfig(_Model):
@@ -92,6 +98,7 @@ class MeasureConfig(_Model):
     # classifier's windows are coarser than the spall); 'votes' = the voted cells (fine evidence).
     spall_extent: Literal["votes", "depression"] = "depression"
     spall_floor_m: float = Field(0.003, ge=0.0)  # depth below the plane that counts as depressed
+    segment_iou: float = Field(0.7, ge=0.0, le=1.0)  # a segmented cavity takes the depression this alike
     spall_search_m: float = Field(0.06, ge=0.0)  # the depression is searched this far around the votes
     raster_m: float = Field(0.004, gt=0.0)  # outline and crack skeleton raster on the region's plane
     crack_spur_m: float = Field(0.025, ge=0.0)  # skeleton side branches shorter than this are spurs
@@ -100,6 +107,12 @@ class MeasureConfig(_Model):
     crack_footprint_px: int = Field(4, ge=1)  # crack pixels this close to the region's projected cells
     crack_seg_block_px: int = Field(15, ge=3)  # black-hat size for crack pixels in crack windows
     crack_seg_k_sigma: float = Field(3.0, gt=0.0)
+    # spall pixels in spalling windows (evidence.spall_pixels): dark compact blobs; the region's
+    # cells are cut to where views saw them (the windows' union is 2-3x a small spall)
+    spall_seg: bool = True
+    spall_seg_block_windows: float = Field(1.5, gt=0.0)  # black-hat element, in window widths
+    spall_seg_k_sigma: float = Field(3.0, gt=0.0)
+    spall_seg_min_size_windows: float = Field(0.16, ge=0.0)  # 4 cm at 0.25 m windows; tie holes 2.5 cm
 
 
 class ReliefConfig(_Model):
@@ -127,6 +140,8 @@ class ReliefConfig(_Model):
     hole_fill_px: int = Field(2, ge=0)
     close_px: int = Field(1, ge=0)  # morphological closing of the extent
     max_depth_percentile: float = Field(99.0, gt=0.0, le=100.0)
+    # a cavity segmented in the images takes the depression's outline when the two overlap this much
+    segment_iou: float = Field(0.7, ge=0.0, le=1.0)
     # Stereo settings of the measurement views (None: the map's); the depth is finer here than
     # the map needs: smaller blocks and weaker smoothing keep shallow relief.
     stereo: StereoConfig | None = None

@@ -25,6 +25,8 @@ from flightlog import CameraCalibration
 from registration.config import CrackWidthConfig
 from registration.raster import PlaneFrame, thin
 
+MIN_COS_INCIDENCE = float(np.cos(np.radians(80.0)))
+
 
 @dataclass
 class ViewWidths:
@@ -108,13 +110,19 @@ def profile_areas_px(
 def metres_per_px_along(
     cam: CameraCalibration, T_world_cam: np.ndarray, plane: PlaneFrame, pts: np.ndarray, normals: np.ndarray
 ) -> np.ndarray:
-    """Length on the plane (m) of one pixel step along each normal: two ray-plane intersections."""
+    """Length on the plane (m) of one pixel step along each normal: two ray-plane intersections. NaN
+    where a ray meets the plane behind the camera or within `MIN_COS_INCIDENCE` of grazing (a small
+    region's plane can be badly tilted; there a pixel would stretch to metres)."""
 
     def on_plane(px: np.ndarray) -> np.ndarray:
         xy = cam.undistort_normalized(px)
         d = np.concatenate([xy, np.ones((len(xy), 1))], axis=1) @ T_world_cam[:3, :3].T
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
         o = T_world_cam[:3, 3]
-        t = -(o @ plane.normal + plane.offset) / (d @ plane.normal)
+        dn = d @ plane.normal
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = -(o @ plane.normal + plane.offset) / dn
+        t[(np.abs(dn) < MIN_COS_INCIDENCE) | ~(t > 0)] = np.nan
         return o + t[:, None] * d
 
     a, b = on_plane(pts - 0.5 * normals), on_plane(pts + 0.5 * normals)
@@ -160,5 +168,7 @@ def _binary(crack, cam, T_world_cam, plane, pts, normals) -> ViewWidths | None:
     w_px = binary_widths_px(crack)
     if not len(w_px):
         return None
-    m = float(np.nanmedian(metres_per_px_along(cam, T_world_cam, plane, pts, normals)))
-    return ViewWidths(w_px * m, "binary")
+    m_per_px = metres_per_px_along(cam, T_world_cam, plane, pts, normals)
+    if not np.isfinite(m_per_px).any():
+        return None
+    return ViewWidths(w_px * float(np.nanmedian(m_per_px)), "binary")

@@ -3,7 +3,8 @@
 Matching rule:
 - A true defect is *in scope* when it is measurable at the flown GSD (spall extent >= 5 cm, crack
   max width >= 1 mm) and *in view*: one of its points (spall centroid, crack polyline vertices) lies
-  within `view_tol_m` of a map cell classified in at least `min_views` views.
+  within `view_tol_m` (plus a spall's depth: its centroid is on the original surface, the map there
+  is the cavity's floor) of a map cell classified in at least `min_views` views.
 - A region *matches* a true defect of the same class when at least half of its cells lie near the
   defect: for a spall within `extent/2 + near_m` of its centroid and `near_m` of its surface plane,
   for a crack within `near_m` of its polylines. A defect is found when a region matches it.
@@ -166,7 +167,9 @@ def evaluate(
             if d.kind == "spalling"
             else ((d.max_width_m or 0.0) >= cfg.min_crack_width_m)
         )
-        in_view = seen_tree is not None and bool(np.any(seen_tree.query(_points(d))[0] <= cfg.view_tol_m))
+        # a spall's centroid is on the original surface; the map there is the cavity's floor
+        tol = cfg.view_tol_m + (d.max_depth_m or 0.0 if d.kind == "spalling" else 0.0)
+        in_view = seen_tree is not None and bool(np.any(seen_tree.query(_points(d))[0] <= tol))
         m = Match(d.id, d.kind, measurable and in_view, d.id in region_hits)
         if m.found:
             reg = max(region_hits[d.id], key=lambda t: t[0])[1]

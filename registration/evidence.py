@@ -27,6 +27,8 @@ class ImageEvidence:
     crack_mask: np.ndarray  # (H, W) bool, pixels on a crack
     boxes: np.ndarray  # (K, 4) x, y, w, h of windows decided as a defect (for the review)
     box_class: np.ndarray  # (K,) class id of each box
+    spall_mask: np.ndarray | None = None  # (H, W) bool, pixels in a spall's cavity (None: not known)
+    spall_searched: np.ndarray | None = None  # (H, W) bool, where cavities were looked for (None: all)
 
 
 class EvidenceSource(Protocol):
@@ -57,6 +59,46 @@ def crack_pixels(image: np.ndarray, region: np.ndarray, block_px: int, k_sigma: 
     return keep[lab]
 
 
+MAX_CAVITY_ELONGATION = 3.0  # major / minor axis of a cavity blob (second moments)
+
+
+def spall_pixels(
+    image: np.ndarray,
+    region: np.ndarray,
+    window_px: float,
+    block_windows: float,
+    k_sigma: float,
+    min_size: float,
+) -> np.ndarray:
+    """The cavities inside `region` (bool, the union of spalling windows): dark blobs, i.e. the
+    morphological black-hat with an element `block_windows` windows wide (so a cavity up to that
+    size is filled by the closing) above median + k robust sigma of the region, as compact
+    components at least `min_size` windows across (a disc's area; tie holes and pores are smaller).
+    A spall's cavity reads dark: its broken faces are rough and self-shadowed."""
+    if not region.any():
+        return np.zeros_like(region)
+    block = int(2 * round(block_windows * window_px / 2) + 1)
+    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (block, block))
+    blur = cv2.GaussianBlur(image, (5, 5), 0)
+    bh = cv2.morphologyEx(blur, cv2.MORPH_BLACKHAT, k).astype(np.float32)
+    vals = bh[region]
+    med = float(np.median(vals))
+    sigma = 1.4826 * float(np.median(np.abs(vals - med))) + 1e-3
+    mask = (bh > med + k_sigma * sigma) & region
+    mask = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+    n, lab, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    keep = np.zeros(n, bool)
+    min_area = np.pi / 4 * (min_size * window_px) ** 2
+    for k in range(1, n):
+        if stats[k, cv2.CC_STAT_AREA] < min_area:
+            continue
+        ys, xs = np.nonzero(lab == k)
+        ev = np.linalg.eigvalsh(np.cov(np.stack([xs, ys]).astype(np.float64)))
+        # compact: a weathering streak or a crack is long and thin
+        keep[k] = np.sqrt(ev[1] / max(ev[0], 1e-9)) <= MAX_CAVITY_ELONGATION
+    return keep[lab]
+
+
 class DetectionEvidence:
     """Evidence from deepinspect's detections (docs/interfaces.md): each pixel takes the mean class
     probabilities of the windows covering it."""
@@ -71,6 +113,7 @@ class DetectionEvidence:
         crack_block_px: int = 15,
         crack_k_sigma: float = 3.0,
         tolerance_ns: int = 1_000_000,
+        spall_seg: tuple[float, float, float] | None = (1.5, 3.0, 0.16),
     ):
         from deepinspect.detections import read_detections
 
@@ -83,6 +126,7 @@ class DetectionEvidence:
         self.thresholds = thresholds or {"crack": 0.5, "spalling": 0.5}
         self.crack_block_px, self.crack_k_sigma = crack_block_px, crack_k_sigma
         self.tolerance_ns = tolerance_ns
+        self.spall_seg = spall_seg  # (block_windows, k_sigma, min_size): `spall_pixels`; None: off
         for f in self.frames:
             missing = set(DEFECT_CLASSES) - set(f.classes)
             if missing:
@@ -113,6 +157,8 @@ class DetectionEvidence:
         n = np.zeros((H, W), np.float32)
         boxes, box_cls = [], []
         crack_region = np.zeros((H, W), bool)
+        spall_region = np.zeros((H, W), bool)
+        spall_w: list[int] = []
         for w in fr.windows:
             x0, y0, x1, y1 = max(w.x, 0), max(w.y, 0), min(w.x + w.w, W), min(w.y + w.h, H)
             if x1 <= x0 or y1 <= y0:
@@ -127,11 +173,22 @@ class DetectionEvidence:
                 box_cls.append(cls)
                 if cls == CRACK:
                     crack_region[y0:y1, x0:x1] = True
+                elif cls == SPALLING:
+                    spall_region[y0:y1, x0:x1] = True
+                    spall_w.append(w.w)
         with np.errstate(invalid="ignore", divide="ignore"):
             probs = acc / n[..., None]
         mask = crack_pixels(image, crack_region, self.crack_block_px, self.crack_k_sigma)
+        spall = None
+        if self.spall_seg is not None:
+            spall = spall_pixels(image, spall_region, float(np.median(spall_w or [0])), *self.spall_seg)
         return ImageEvidence(
-            probs, mask, np.asarray(boxes, np.int64).reshape(-1, 4), np.asarray(box_cls, np.int64)
+            probs,
+            mask,
+            np.asarray(boxes, np.int64).reshape(-1, 4),
+            np.asarray(box_cls, np.int64),
+            spall,
+            spall_region if spall is not None else None,
         )
 
 
@@ -165,5 +222,9 @@ class OracleEvidence:
                 boxes.append(s[:4])
                 cls.append(c)
         return ImageEvidence(
-            probs, lab == CRACK, np.asarray(boxes, np.int64).reshape(-1, 4), np.asarray(cls, np.int64)
+            probs,
+            lab == CRACK,
+            np.asarray(boxes, np.int64).reshape(-1, 4),
+            np.asarray(cls, np.int64),
+            lab == SPALLING,
         )

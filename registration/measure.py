@@ -127,10 +127,16 @@ class RegionMeasurer:
         cells = region.cells
         plane, rms = self.plane(cells)
         source = "votes"
-        if region.class_id == SPALLING and self.cfg.spall_extent == "depression":
-            dep = self.depression(cells, plane)
-            if len(dep) >= max(6, len(cells) // 10):
-                cells, source = dep, "depression"
+        if region.class_id == SPALLING:
+            source = "pixels" if region.fine else "votes"
+            if self.cfg.spall_extent == "depression":
+                dep = self.depression(cells, plane)
+                ok = len(dep) >= max(6, len(cells) // 10)
+                if ok and region.fine:  # a segmented cavity: the depression only where the two agree
+                    inter = len(np.intersect1d(dep, cells))
+                    ok = inter / max(len(np.union1d(dep, cells)), 1) >= self.cfg.segment_iou
+                if ok:
+                    cells, source = dep, "depression"
         v = self.surface.vertices_world[cells]
         proj_area = self.area[cells] * np.abs(self.surface.normals_world[cells] @ plane.normal)
         uv = plane.to_2d(v)

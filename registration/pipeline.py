@@ -97,6 +97,11 @@ def _evidence(flight: FlightLog, detections, cfg: RegistrationConfig) -> Evidenc
             cfg.vote.thresholds,
             cfg.measure.crack_seg_block_px,
             cfg.measure.crack_seg_k_sigma,
+            spall_seg=(
+                (m.spall_seg_block_windows, m.spall_seg_k_sigma, m.spall_seg_min_size_windows)
+                if (m := cfg.measure).spall_seg
+                else None
+            ),
         )
     return detections
 
@@ -301,19 +306,23 @@ def _relief(
     )
     n_views = len({v for d in spalls for v in d.best_views[: cfg.relief.views]})
     task = bar.add_task("spall relief from the views", total=n_views)
-    got = measure_reliefs(regions, points, cfg.relief, cfg.fusion.voxel_m, lambda: bar.advance(task))
+    pixels = {d.id for d in spalls if d.extent_source == "pixels"}
+    got = measure_reliefs(
+        regions, points, cfg.relief, cfg.fusion.voxel_m, lambda: bar.advance(task), segmented=pixels
+    )
     for d in spalls:
         r = got.get(d.id)
         if r is None:
             log.info("spall %s: no relief from the views; mesh measurements kept", d.id)
             continue
+        d.max_depth_m, d.mean_depth_m = r.max_depth_m, r.mean_depth_m
+        if (
+            not r.extent_from_depth
+        ):  # the segmented cavity keeps its outline and area; the views give its depth
+            d.volume_m3 = r.mean_depth_m * d.area_m2
+            continue
         plane = plane_of(d.normal_world, d.centroid_world)
-        d.area_m2, d.max_depth_m, d.mean_depth_m, d.volume_m3 = (
-            r.area_m2,
-            r.max_depth_m,
-            r.mean_depth_m,
-            r.volume_m3,
-        )
+        d.area_m2, d.volume_m3 = r.area_m2, r.volume_m3
         d.centroid_world = plane.to_3d(r.centroid_uv[None])[0]
         d.outline_world = plane.to_3d(r.outline_uv)
         d.extent_m = max_extent(r.outline_uv)

@@ -21,6 +21,7 @@ CRACK, SPALLING = CLASS_ID["crack"], CLASS_ID["spalling"]
 class Region:
     class_id: int
     cells: np.ndarray  # vertex ids of the surface map
+    fine: bool = False  # cut to the class's fine pixels (crack pixels, spall cavities)
 
     @property
     def kind(self) -> str:
@@ -44,23 +45,38 @@ def cluster_cells(points: np.ndarray, radius_m: float) -> np.ndarray:
 def group_regions(
     surface: SurfaceMap, votes: CellVotes, vote_cfg: VoteConfig, cfg: RegionConfig
 ) -> list[Region]:
-    """Spalls: cells decided as spalling. Cracks: cells with crack pixels in enough views, plus
-    classifier crack areas in which no crack pixel was found."""
+    """Per class, cells with the class's fine pixels (crack pixels, spall cavities) in enough views
+    plus the classifier's decided cells, grouped; a group with fine pixels is cut to them (the
+    windows' union is 2-3x a small defect), one without keeps the classifier's cells. For the
+    classes in `cfg.fine_needs_votes` a group of fine pixels only, which the vote did not decide,
+    is dropped; for those in `cfg.require_fine` a group without fine pixels is."""
     decided = votes.decide(vote_cfg)
     area = surface.vertex_area_m2
     seen = votes.views >= vote_cfg.min_views
-    crack_px = seen & (votes.crack_fraction() >= vote_cfg.crack_min_fraction)
-    crack_coarse = decided == CRACK
+    fine = {
+        CRACK: seen & (votes.crack_fraction() >= vote_cfg.crack_min_fraction),
+        SPALLING: (votes.spall_seen >= vote_cfg.min_views)
+        & (votes.spall_fraction() >= vote_cfg.spall_min_fraction),
+    }
     out: list[Region] = []
-    for cls, mask in ((SPALLING, decided == SPALLING), (CRACK, crack_px | crack_coarse)):
+    for cls in (SPALLING, CRACK):
         name = DEFECT_CLASSES[cls]
-        ids = np.nonzero(mask)[0]
+        ids = np.nonzero(fine[cls] | (decided == cls))[0]
         labels = cluster_cells(surface.vertices_world[ids], cfg.merge_gap_m.get(name, 0.02))
         for k in range(labels.max() + 1 if len(labels) else 0):
             cells = ids[labels == k]
-            if cls == CRACK and crack_px[cells].any():
-                cells = cells[crack_px[cells]]  # the fine crack pixels, not the coarse windows
+            if name in cfg.fine_needs_votes and not (decided[cells] == cls).any():
+                continue  # fine pixels alone, where the vote across views did not decide the class
+            cut = bool(fine[cls][cells].any())
+            if not cut and name in cfg.require_fine:
+                continue
+            if cut:
+                cells = cells[fine[cls][cells]]  # the fine pixels, not the coarse windows
+                if cls == SPALLING:  # one cavity per group: the blob most views saw
+                    parts = cluster_cells(surface.vertices_world[cells], cfg.merge_gap_m.get(name, 0.02))
+                    score = np.bincount(parts, weights=votes.spall_sum[cells])
+                    cells = cells[parts == int(np.argmax(score))]
             if len(cells) < cfg.min_cells.get(name, 1) or area[cells].sum() < cfg.min_area_m2.get(name, 0.0):
                 continue
-            out.append(Region(cls, cells))
+            out.append(Region(cls, cells, cut))
     return out

@@ -33,6 +33,7 @@ class ReliefMeasurement:
     outline_uv: np.ndarray  # (K, 2) extent outline in plane coordinates
     centroid_uv: np.ndarray  # (2,)
     coverage: float  # share of the extent's raster cells seen by at least `min_views_per_cell` views
+    extent_from_depth: bool = True  # False: the extent is the region's segmented cells
 
 
 class ReliefAccumulator:
@@ -145,13 +146,35 @@ class ReliefAccumulator:
         extent = _close(np.isin(lab, hit), c.close_px)
         return extent, np.clip(np.nan_to_num(depth, nan=0.0), 0.0, None)
 
-    def measure(self) -> ReliefMeasurement | None:
+    def measure(self, segmented: bool = False) -> ReliefMeasurement | None:
         """Extent, area, depth and volume of the depression; None if too few views or no depression.
         The ring is moved out of the depression found and the views levelled again (the voted cells
-        can be smaller than the spall, and a ring inside it would lift the reference plane)."""
+        can be smaller than the spall, and a ring inside it would lift the reference plane).
+
+        `segmented`: the region's cells are a cavity segmented in the images. The depression found
+        in depth is kept when it agrees with them (intersection over union >= `segment_iou`: a spall
+        deep enough for stereo, outlined on the finer raster); otherwise the cells are the extent
+        and only the depth below the ring's plane is measured over them (`extent_from_depth` False)."""
         c = self.cfg
         if self.views < c.min_views:
             return None
+        got = self._depression()
+        if segmented:
+            if got is not None:
+                inter = float((got[0] & self.footprint).sum())
+                union = float((got[0] | self.footprint).sum())
+                if inter / max(union, 1.0) >= c.segment_iou:
+                    return self._figures(*got)
+            h, count = self.height_m()
+            depth = -_fill_holes(h, np.isfinite(h), c.hole_fill_px)
+            m = self._figures(self.footprint, np.clip(np.nan_to_num(depth, nan=0.0), 0.0, None), count)
+            m.extent_from_depth = False
+            return m
+        return None if got is None else self._figures(*got)
+
+    def _depression(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """(extent, depth, views per cell) of the depression found in depth, the ring moved out of it."""
+        c = self.cfg
         h, count = self.height_m()
         got = self._extent(h)
         for _ in range(c.ring_iterations):
@@ -164,9 +187,10 @@ class ReliefAccumulator:
                 break  # the depression fills the window: keep the first ring
             h, count = self.height_m(ring)
             got = self._extent(h)
-        if got is None:
-            return None
-        extent, d = got
+        return None if got is None else (got[0], got[1], count)
+
+    def _figures(self, extent: np.ndarray, d: np.ndarray, count: np.ndarray) -> ReliefMeasurement:
+        c = self.cfg
         cell = c.raster_m**2
         area = float(extent.sum()) * cell
         vol = float(d[extent].sum()) * cell
@@ -228,10 +252,12 @@ def measure_reliefs(
     cfg: ReliefConfig,
     cell_m: float,
     on_view=None,
+    segmented: set[str] | frozenset[str] = frozenset(),
 ) -> dict[str, ReliefMeasurement]:
     """Relief figures of regions (id, plane, cell positions in the plane (K, 2), view indices best
     first). `view_points(index) -> (points (N, 3) world, pixels) | None` gives a view's depth; each
-    view is computed once for all regions that use it. `on_view()` is called after each view."""
+    view is computed once for all regions that use it. `on_view()` is called after each view.
+    Regions in `segmented` are cavities segmented in the images (`ReliefAccumulator.measure`)."""
     accs = {rid: ReliefAccumulator(plane, uv, cell_m, cfg) for rid, plane, uv, _ in regions}
     boxes = {rid: _world_box(a) for rid, a in accs.items()}
     users: dict[int, list[str]] = {}
@@ -251,7 +277,7 @@ def measure_reliefs(
             on_view()
     out = {}
     for rid, acc in accs.items():
-        m = acc.measure()
+        m = acc.measure(rid in segmented)
         if m is not None:
             out[rid] = m
     return out

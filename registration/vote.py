@@ -36,11 +36,15 @@ class CellVotes:
     prob_sum: np.ndarray = field(init=False)
     views: np.ndarray = field(init=False)
     crack_views: np.ndarray = field(init=False)
+    spall_sum: np.ndarray = field(init=False)
+    spall_seen: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
         self.prob_sum = np.zeros((self.n_cells, len(DEFECT_CLASSES)))
         self.views = np.zeros(self.n_cells, np.int32)
         self.crack_views = np.zeros(self.n_cells, np.int32)
+        self.spall_sum = np.zeros(self.n_cells)  # per view: the share of the cell's rays on a cavity
+        self.spall_seen = np.zeros(self.n_cells, np.int32)  # views that looked for a cavity on the cell
 
     def mean(self) -> np.ndarray:
         """(N, C) mean probabilities (NaN for cells no view classified)."""
@@ -48,8 +52,13 @@ class CellVotes:
             return self.prob_sum / self.views[:, None]
 
     def crack_fraction(self) -> np.ndarray:
-        with np.errstate(invalid="ignore", divide="ignore"):
-            return np.where(self.views > 0, self.crack_views / np.maximum(self.views, 1), 0.0)
+        """(N,) share of a cell's classifying views that had crack pixels on it."""
+        return np.where(self.views > 0, self.crack_views / np.maximum(self.views, 1), 0.0)
+
+    def spall_fraction(self) -> np.ndarray:
+        """(N,) mean over the views that looked for a cavity on a cell of the share of its rays on one
+        (0.5: the cavity's outline, like a pixel's majority)."""
+        return np.where(self.spall_seen > 0, self.spall_sum / np.maximum(self.spall_seen, 1), 0.0)
 
     def decide(self, cfg: VoteConfig) -> np.ndarray:
         """Class id per cell: the most probable defect class at or above its threshold, else 0; -1 where
@@ -135,6 +144,16 @@ class MultiViewVoter:
                 s = np.bincount(v, weights=p[classified, c], minlength=n_cells)
                 self.votes.prob_sum[seen, c] += s[seen] / cnt[seen]
             self.votes.views[seen] += 1
+        if ev.spall_mask is not None:  # on the ray grid, whose rays were cast above
+            use = hit if ev.spall_searched is None else hit & ev.spall_searched[self.rays.v, self.rays.u]
+            if use.any():
+                cnt = np.bincount(vid[use], minlength=n_cells)
+                on = np.bincount(
+                    vid[use], weights=ev.spall_mask[self.rays.v, self.rays.u][use], minlength=n_cells
+                )
+                looked = np.nonzero(cnt)[0]
+                self.votes.spall_sum[looked] += on[looked] / cnt[looked]
+                self.votes.spall_seen[looked] += 1
         if ev.crack_mask.any():
             yy, xx = np.nonzero(ev.crack_mask)
             d = PixelRays.of(self.cam, np.stack([xx, yy], axis=1).astype(np.float64))

@@ -8,7 +8,7 @@ import pytest
 
 from flightlog import CameraCalibration
 from registration.config import CrackWidthConfig
-from registration.crackwidth import view_widths
+from registration.crackwidth import metres_per_px_along, view_widths
 from registration.raster import PlaneFrame
 
 F_PX = 500.0
@@ -78,3 +78,21 @@ def test_too_few_pixels_gives_none():
     small[100, 100:102] = True
     plane = PlaneFrame.from_plane(np.array([0.0, 0.0, -1.0]), RANGE_M, np.array([0.0, 0.0, RANGE_M]))
     assert view_widths(img, small, _camera(), np.eye(4), plane, CrackWidthConfig()) is None
+
+
+def test_a_plane_seen_edge_on_gives_no_width_instead_of_metres():
+    """A badly tilted plane (a few cells' fit) nearly contains the rays: a pixel would stretch to metres
+    on it. Those samples are dropped, and a plane seen only edge-on gives no width at all."""
+    img, mask = _crack_image(1.0, 0.3, 0)
+    cam = _camera()
+    facing = PlaneFrame.from_plane(np.array([0.0, 0.0, -1.0]), RANGE_M, np.array([0.0, 0.0, RANGE_M]))
+    ok = view_widths(img, mask, cam, np.eye(4), facing, CrackWidthConfig())
+    assert ok is not None and ok.max_m < 0.01
+    # the plane x = 0.001 m through the optical axis: every ray of the image's centre columns grazes it
+    edge_on = PlaneFrame.from_plane(np.array([1.0, 0.0, 0.0]), -0.001, np.array([0.001, 0.0, RANGE_M]))
+    pts = np.array([[120.0, 100.0], [121.0, 60.0]])
+    normals = np.array([[1.0, 0.0], [0.0, 1.0]])
+    assert np.isnan(metres_per_px_along(cam, np.eye(4), edge_on, pts, normals)).all()
+    for method in ("profile", "binary"):
+        got = view_widths(img, mask, cam, np.eye(4), edge_on, CrackWidthConfig(method=method))
+        assert got is None or got.max_m < 0.05
