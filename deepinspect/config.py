@@ -171,6 +171,12 @@ class SimWindowsConfig(_Config):
     # image, a coarse pixel labelled by any defect it holds, nearest depth, focal length scaled):
     # 0.5 is the demo's camera
     frame_scales: tuple[float, ...] = (1.0, 0.5)
+    # hard negatives: a model scores every no_defect window, and those it calls a defect with at
+    # least `hard_negative_min_p` are kept too (`hard_negative_fraction` of them, at random): the
+    # tie holes, stains and edges a model trained on random negatives still flags
+    hard_negative_model: Path | None = None
+    hard_negative_min_p: float = Field(0.3, gt=0.0, lt=1.0)
+    hard_negative_fraction: float = Field(1.0, gt=0.0, le=1.0)
     seed: int = 0
     detect: DetectConfig = Field(default_factory=DetectConfig)
 

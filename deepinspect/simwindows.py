@@ -8,6 +8,10 @@ Here every window of every `frame_step`-th frame is taken exactly as `Detector.d
 label image (`frame_eval.window_truth`; windows the rule drops are left out), and a random
 `negative_fraction` of the no_defect windows (sky, ground, shadowed and over-exposed concrete
 included) is kept with every defect window. Frames of one log within `segment_s` form one source.
+
+Hard negatives (`hard_negative_model`): a model runs the dense pass on the same frame, and the
+no_defect windows it calls crack or spalling with at least `hard_negative_min_p` are kept as well
+(note `...:hard` in the manifest), so that fine-tuning sees what the model still confuses.
 """
 
 from __future__ import annotations
@@ -64,6 +68,22 @@ def _at_scale(
     return img, lab, dep
 
 
+def _defect_scores(detector, image, depth_m, focal_px: float, boxes: np.ndarray) -> np.ndarray:
+    """The model's highest defect-class probability of each frame box (the dense pass's windows)."""
+    frame = detector.detect(image, 0, focal_px, depth_m)
+    no_defect = list(frame.classes).index("no_defect")
+    by_box = {}
+    for b, p in zip(frame.boxes(), frame.probs(), strict=True):
+        by_box[tuple(int(v) for v in b)] = float(np.delete(p, no_defect).max())
+    try:
+        return np.array([by_box[tuple(int(v) for v in b)] for b in boxes])
+    except KeyError as exc:
+        raise ValueError(
+            f"hard negatives: the model's windows differ from the set's (window {detector.dense.window_px} "
+            f"px, stride {detector.dense.stride_px} px): no score for box {exc.args[0]}"
+        ) from None
+
+
 def build_window_set(
     log_dirs: list[Path], out: Path | str, cfg: SimWindowsConfig | None = None
 ) -> BuildResult:
@@ -74,7 +94,12 @@ def build_window_set(
     out = Path(out)
     rng = np.random.default_rng(cfg.seed)
     result = BuildResult(Manifest())
-    tally = {"windows": 0, "positive": 0, "negative_kept": 0, "dropped_by_rule": 0}
+    tally = {"windows": 0, "positive": 0, "negative_kept": 0, "dropped_by_rule": 0, "hard_negative_kept": 0}
+    scorer = None
+    if cfg.hard_negative_model is not None:
+        from deepinspect.detect import Detector
+
+        scorer = Detector(cfg.hard_negative_model, cfg.detect)
     for d in log_dirs:
         log = FlightLog.open(d)
         focal_px = log.camera(cfg.camera).intrinsics[0]
@@ -87,10 +112,18 @@ def build_window_set(
                 img_s, ids_s, depth_s = _at_scale(f.image, f.ids, depth_m, scale)
                 crops, boxes = _frame_windows(img_s, depth_s, focal_px * scale, cfg)
                 truth = window_truth(ids_s, boxes, cfg.rule_k)
-                keep = (truth > 0) | ((truth == 0) & (rng.random(len(truth)) < cfg.negative_fraction))
+                negative = truth == 0
+                keep = (truth > 0) | (negative & (rng.random(len(truth)) < cfg.negative_fraction))
+                hard = np.zeros(len(truth), bool)
+                if scorer is not None and negative.any():
+                    score = _defect_scores(scorer, img_s, depth_s, focal_px * scale, boxes)
+                    hard = negative & ~keep & (score >= cfg.hard_negative_min_p)
+                    hard &= rng.random(len(truth)) < cfg.hard_negative_fraction
+                    keep |= hard
                 tally["windows"] += len(truth)
                 tally["positive"] += int((truth > 0).sum())
-                tally["negative_kept"] += int(((truth == 0) & keep).sum())
+                tally["negative_kept"] += int((negative & keep & ~hard).sum())
+                tally["hard_negative_kept"] += int(hard.sum())
                 tally["dropped_by_rule"] += int((truth < 0).sum())
                 for k in np.flatnonzero(keep):
                     label = DEFECT_CLASSES[int(truth[k])]
@@ -108,7 +141,7 @@ def build_window_set(
                             cfg.window_px,
                             cfg.window_px,
                             "",
-                            f"window{w}@{scale:g}",
+                            f"window{w}@{scale:g}" + (":hard" if hard[k] else ""),
                         )
                     )
     result.counts = tally

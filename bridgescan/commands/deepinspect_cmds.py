@@ -119,6 +119,10 @@ def dataset_from_sim(
     windows: Annotated[
         bool, typer.Option("--windows", help="the detector's own windows instead of the rule's random cuts")
     ] = False,
+    hard_negatives: Annotated[
+        Path | None,
+        typer.Option(help="with --windows: also keep the plain windows this model calls a defect"),
+    ] = None,
 ) -> None:
     """Field data from simulated logs and their ground-truth label images, by the paper's rule
     (random cuts), or as the detector's windows (--windows)."""
@@ -128,10 +132,11 @@ def dataset_from_sim(
     from flightlog import LogError
 
     try:
+        if hard_negatives is not None and not windows:
+            raise ValueError("--hard-negatives needs --windows")
         if windows:
-            res = build_window_set(
-                list(logs), out, load_config(SimWindowsConfig, config, frame_step=frame_step)
-            )
+            overrides = {"frame_step": frame_step, "hard_negative_model": hard_negatives}
+            res = build_window_set(list(logs), out, load_config(SimWindowsConfig, config, **overrides))
         else:
             res = build_from_sim(list(logs), out, load_config(FromSimConfig, config, frame_step=frame_step))
         res.manifest.check_classes(out)

@@ -77,3 +77,42 @@ def test_class_shares_of_balanced_batches():
     assert np.allclose(got, [0.5, 0.25, 0.25], atol=0.02)
     equal = np.bincount(labels[BalancedSampler(labels, 3, True, 0).batch(20_000)], minlength=3) / 20_000
     assert np.allclose(equal, 1 / 3, atol=0.02)
+
+
+def test_hard_negatives_are_the_negatives_the_model_flags(tmp_path, compact_model):  # noqa: F811
+    log_dir = _write_log(tmp_path / "log", n_frames=1)
+    detect = DetectConfig(depth="groundtruth")
+    # the model's scores of the frame's plain windows, independently: the detector on the frame
+    det = Detector(compact_model, detect)
+    log = FlightLog.open(log_dir)
+    t = int(log.images("cam0").t_ns[0])
+    frame = det.detect(log.images("cam0").read(0), t, _focal_px(log), log.read_depth_m("cam0", t))
+    truth = window_truth(log.read_labels("cam0", t), frame.boxes())
+    score = frame.probs()[:, 1:].max(axis=1)
+    min_p = float(np.median(score[truth == 0]))  # half of the plain windows are "hard" to this model
+    cfg = SimWindowsConfig(
+        frame_step=1,
+        negative_fraction=1e-9,
+        frame_scales=(1.0,),
+        detect=detect,
+        hard_negative_model=compact_model,
+        hard_negative_min_p=min_p,
+    )
+    res = build_window_set([log_dir], tmp_path / "win", cfg)
+    hard = [s for s in res.manifest.samples if s.note.endswith(":hard")]
+    expected = {
+        tuple(int(v) for v in b[:3])
+        for b, y, p in zip(frame.boxes(), truth, score, strict=True)
+        if y == 0 and p >= min_p
+    }
+    got = {tuple(int(v) for v in s.path.stem.split("_")[-3:]) for s in hard}
+    assert got == expected and res.counts["hard_negative_kept"] == len(expected) > 0
+    assert {s.label for s in hard} == {"no_defect"}
+    assert _probs_of_crops(det, [s.path for s in hard])[:, 1:].max(axis=1).min() >= min_p - 1e-4
+    # without the model no window is called hard
+    plain = build_window_set(
+        [log_dir], tmp_path / "plain", cfg.model_copy(update={"hard_negative_model": None})
+    )
+    assert plain.counts["hard_negative_kept"] == 0 and not any(
+        s.note.endswith(":hard") for s in plain.manifest.samples
+    )
