@@ -37,17 +37,25 @@ class EvidenceSource(Protocol):
     def evidence(self, t_ns: int, image: np.ndarray) -> ImageEvidence | None: ...
 
 
-def crack_pixels(image: np.ndarray, region: np.ndarray, block_px: int, k_sigma: float) -> np.ndarray:
-    """Thin dark lines inside `region` (bool): morphological black-hat above median + k robust sigma."""
-    if not region.any():
-        return np.zeros_like(region)
+def dark_outliers(
+    image: np.ndarray, region: np.ndarray, block_px: int, blur_px: int, k_sigma: float
+) -> np.ndarray:
+    """Pixels of `region` darker than their surroundings: the morphological black-hat (an ellipse
+    `block_px` wide, after a `blur_px` Gaussian) above the region's median + k robust sigma."""
     k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (block_px, block_px))
-    blur = cv2.GaussianBlur(image, (3, 3), 0)
+    blur = cv2.GaussianBlur(image, (blur_px, blur_px), 0)
     bh = cv2.morphologyEx(blur, cv2.MORPH_BLACKHAT, k).astype(np.float32)
     vals = bh[region]
     med = float(np.median(vals))
     sigma = 1.4826 * float(np.median(np.abs(vals - med))) + 1e-3
-    mask = (bh > med + k_sigma * sigma) & region
+    return (bh > med + k_sigma * sigma) & region
+
+
+def crack_pixels(image: np.ndarray, region: np.ndarray, block_px: int, k_sigma: float) -> np.ndarray:
+    """Thin dark lines inside `region` (bool): morphological black-hat above median + k robust sigma."""
+    if not region.any():
+        return np.zeros_like(region)
+    mask = dark_outliers(image, region, block_px, 3, k_sigma)
     n, lab, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
     keep = np.zeros(n, bool)
     if n > 1:
@@ -78,24 +86,18 @@ def spall_pixels(
     if not region.any():
         return np.zeros_like(region)
     block = int(2 * round(block_windows * window_px / 2) + 1)
-    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (block, block))
-    blur = cv2.GaussianBlur(image, (5, 5), 0)
-    bh = cv2.morphologyEx(blur, cv2.MORPH_BLACKHAT, k).astype(np.float32)
-    vals = bh[region]
-    med = float(np.median(vals))
-    sigma = 1.4826 * float(np.median(np.abs(vals - med))) + 1e-3
-    mask = (bh > med + k_sigma * sigma) & region
-    mask = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+    mask = dark_outliers(image, region, block, 5, k_sigma).astype(np.uint8)
+    mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
     n, lab, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
     keep = np.zeros(n, bool)
     min_area = np.pi / 4 * (min_size * window_px) ** 2
-    for k in range(1, n):
-        if stats[k, cv2.CC_STAT_AREA] < min_area:
+    for c in range(1, n):
+        if stats[c, cv2.CC_STAT_AREA] < min_area:
             continue
-        ys, xs = np.nonzero(lab == k)
+        ys, xs = np.nonzero(lab == c)
         ev = np.linalg.eigvalsh(np.cov(np.stack([xs, ys]).astype(np.float64)))
         # compact: a weathering streak or a crack is long and thin
-        keep[k] = np.sqrt(ev[1] / max(ev[0], 1e-9)) <= MAX_CAVITY_ELONGATION
+        keep[c] = np.sqrt(ev[1] / max(ev[0], 1e-9)) <= MAX_CAVITY_ELONGATION
     return keep[lab]
 
 
