@@ -98,7 +98,9 @@ class MeasureConfig(_Model):
     # classifier's windows are coarser than the spall); 'votes' = the voted cells (fine evidence).
     spall_extent: Literal["votes", "depression"] = "depression"
     spall_floor_m: float = Field(0.003, ge=0.0)  # depth below the plane that counts as depressed
-    segment_iou: float = Field(0.7, ge=0.0, le=1.0)  # a segmented cavity takes the depression this alike
+    # a cavity segmented in the images takes the depression's outline (mesh or views) when the two
+    # overlap this much (intersection over union)
+    segment_iou: float = Field(0.7, ge=0.0, le=1.0)
     spall_search_m: float = Field(0.06, ge=0.0)  # the depression is searched this far around the votes
     raster_m: float = Field(0.004, gt=0.0)  # outline and crack skeleton raster on the region's plane
     crack_spur_m: float = Field(0.025, ge=0.0)  # skeleton side branches shorter than this are spurs
@@ -140,8 +142,6 @@ class ReliefConfig(_Model):
     hole_fill_px: int = Field(2, ge=0)
     close_px: int = Field(1, ge=0)  # morphological closing of the extent
     max_depth_percentile: float = Field(99.0, gt=0.0, le=100.0)
-    # a cavity segmented in the images takes the depression's outline when the two overlap this much
-    segment_iou: float = Field(0.7, ge=0.0, le=1.0)
     # Stereo settings of the measurement views (None: the map's); the depth is finer here than
     # the map needs: smaller blocks and weaker smoothing keep shallow relief.
     stereo: StereoConfig | None = None

@@ -168,7 +168,7 @@ def evaluate(
             else ((d.max_width_m or 0.0) >= cfg.min_crack_width_m)
         )
         # a spall's centroid is on the original surface; the map there is the cavity's floor
-        tol = cfg.view_tol_m + (d.max_depth_m or 0.0 if d.kind == "spalling" else 0.0)
+        tol = cfg.view_tol_m + ((d.max_depth_m or 0.0) if d.kind == "spalling" else 0.0)
         in_view = seen_tree is not None and bool(np.any(seen_tree.query(_points(d))[0] <= tol))
         m = Match(d.id, d.kind, measurable and in_view, d.id in region_hits)
         if m.found:

@@ -115,7 +115,7 @@ class DetectionEvidence:
         crack_block_px: int = 15,
         crack_k_sigma: float = 3.0,
         tolerance_ns: int = 1_000_000,
-        spall_seg: tuple[float, float, float] | None = (1.5, 3.0, 0.16),
+        spall_seg: tuple[float, float, float] | None = None,
     ):
         from deepinspect.detections import read_detections
 
@@ -128,7 +128,8 @@ class DetectionEvidence:
         self.thresholds = thresholds or {"crack": 0.5, "spalling": 0.5}
         self.crack_block_px, self.crack_k_sigma = crack_block_px, crack_k_sigma
         self.tolerance_ns = tolerance_ns
-        self.spall_seg = spall_seg  # (block_windows, k_sigma, min_size): `spall_pixels`; None: off
+        # (block_windows, k_sigma, min_size) of `spall_pixels` (MeasureConfig.spall_seg_*); None: off
+        self.spall_seg = spall_seg
         for f in self.frames:
             missing = set(DEFECT_CLASSES) - set(f.classes)
             if missing:

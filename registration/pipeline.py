@@ -308,7 +308,13 @@ def _relief(
     task = bar.add_task("spall relief from the views", total=n_views)
     pixels = {d.id for d in spalls if d.extent_source == "pixels"}
     got = measure_reliefs(
-        regions, points, cfg.relief, cfg.fusion.voxel_m, lambda: bar.advance(task), segmented=pixels
+        regions,
+        points,
+        cfg.relief,
+        cfg.fusion.voxel_m,
+        lambda: bar.advance(task),
+        segmented=pixels,
+        segment_iou=cfg.measure.segment_iou,
     )
     for d in spalls:
         r = got.get(d.id)
@@ -316,9 +322,8 @@ def _relief(
             log.info("spall %s: no relief from the views; mesh measurements kept", d.id)
             continue
         d.max_depth_m, d.mean_depth_m = r.max_depth_m, r.mean_depth_m
-        if (
-            not r.extent_from_depth
-        ):  # the segmented cavity keeps its outline and area; the views give its depth
+        # a segmented cavity keeps its outline and area; the views give its depth
+        if not r.extent_from_depth:
             d.volume_m3 = r.mean_depth_m * d.area_m2
             continue
         plane = plane_of(d.normal_world, d.centroid_world)

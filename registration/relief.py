@@ -146,36 +146,39 @@ class ReliefAccumulator:
         extent = _close(np.isin(lab, hit), c.close_px)
         return extent, np.clip(np.nan_to_num(depth, nan=0.0), 0.0, None)
 
-    def measure(self, segmented: bool = False) -> ReliefMeasurement | None:
+    def measure(self, segment_iou: float | None = None) -> ReliefMeasurement | None:
         """Extent, area, depth and volume of the depression; None if too few views or no depression.
         The ring is moved out of the depression found and the views levelled again (the voted cells
         can be smaller than the spall, and a ring inside it would lift the reference plane).
 
-        `segmented`: the region's cells are a cavity segmented in the images. The depression found
-        in depth is kept when it agrees with them (intersection over union >= `segment_iou`: a spall
-        deep enough for stereo, outlined on the finer raster); otherwise the cells are the extent
-        and only the depth below the ring's plane is measured over them (`extent_from_depth` False)."""
+        `segment_iou` (not None): the region's cells are a cavity segmented in the images. The
+        depression found in depth is kept when it agrees with them (intersection over union >=
+        `segment_iou`: a spall deep enough for stereo, outlined on the finer raster); otherwise the
+        cells are the extent and only the depth below the ring's plane is measured over them
+        (`extent_from_depth` False)."""
         c = self.cfg
         if self.views < c.min_views:
             return None
-        got = self._depression()
-        if segmented:
+        h, count = self.height_m()
+        got = self._depression(h, count)
+        if segment_iou is not None:
             if got is not None:
                 inter = float((got[0] & self.footprint).sum())
                 union = float((got[0] | self.footprint).sum())
-                if inter / max(union, 1.0) >= c.segment_iou:
+                if inter / max(union, 1.0) >= segment_iou:
                     return self._figures(*got)
-            h, count = self.height_m()
             depth = -_fill_holes(h, np.isfinite(h), c.hole_fill_px)
             m = self._figures(self.footprint, np.clip(np.nan_to_num(depth, nan=0.0), 0.0, None), count)
             m.extent_from_depth = False
             return m
         return None if got is None else self._figures(*got)
 
-    def _depression(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-        """(extent, depth, views per cell) of the depression found in depth, the ring moved out of it."""
+    def _depression(
+        self, h: np.ndarray, count: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """(extent, depth, views per cell) of the depression in the heights `h` (levelled on the
+        region's ring), the ring moved out of it."""
         c = self.cfg
-        h, count = self.height_m()
         got = self._extent(h)
         for _ in range(c.ring_iterations):
             if got is None:
@@ -253,11 +256,15 @@ def measure_reliefs(
     cell_m: float,
     on_view=None,
     segmented: set[str] | frozenset[str] = frozenset(),
+    segment_iou: float | None = None,
 ) -> dict[str, ReliefMeasurement]:
     """Relief figures of regions (id, plane, cell positions in the plane (K, 2), view indices best
     first). `view_points(index) -> (points (N, 3) world, pixels) | None` gives a view's depth; each
     view is computed once for all regions that use it. `on_view()` is called after each view.
-    Regions in `segmented` are cavities segmented in the images (`ReliefAccumulator.measure`)."""
+    Regions in `segmented` are cavities segmented in the images (`ReliefAccumulator.measure`,
+    `segment_iou`)."""
+    if segmented and segment_iou is None:
+        raise ValueError("segmented regions need a segment_iou")
     accs = {rid: ReliefAccumulator(plane, uv, cell_m, cfg) for rid, plane, uv, _ in regions}
     boxes = {rid: _world_box(a) for rid, a in accs.items()}
     users: dict[int, list[str]] = {}
@@ -277,7 +284,7 @@ def measure_reliefs(
             on_view()
     out = {}
     for rid, acc in accs.items():
-        m = acc.measure(rid in segmented)
+        m = acc.measure(segment_iou if rid in segmented else None)
         if m is not None:
             out[rid] = m
     return out
