@@ -2,6 +2,8 @@
 
     python -P bench/registration.py --seeds 0 1 2 --out /tmp/bench_reg
     python -P bench/registration.py --log LOG --traj traj_slam.tum --frame-step 5 --out /tmp/bench_reg
+    python -P bench/registration.py --log OUT/log --traj OUT/traj_slam.tum \
+        --detections OUT/detections.jsonl --configs plain-vote relief --out /tmp/bench_reg_det
 
 Per world seed, two face scans are rendered where that world has measurable spalls and cracks
 (bench/registration_scans.py, with the autopilot's telemetry), and the ground truth is moved into a
@@ -14,6 +16,11 @@ area / max depth / volume errors (median of magnitudes, and signed median), crac
 errors, map accuracy (RMS distance of the map, moved into the true frame, to the world's mesh), and
 seconds per frame of depth, fusion, defect registration and the geometric detector. A PNG of the
 errors per configuration and a JSON of every row are written to --out.
+
+With `--detections` (a flown log and the classifier's detections.jsonl, e.g. a `bridgescan demo`
+output) the classifier's evidence is registered instead of the oracle's; `plain-vote` is then the
+baseline of the same run: the evidence rules before the incidence-weighted vote (every view alike,
+crack pixels without the valley test, cut regions without the mean-vote test).
 """
 
 from __future__ import annotations
@@ -38,7 +45,7 @@ _scans = importlib.util.module_from_spec(_spec)
 sys.modules["registration_scans"] = _scans  # dataclasses look their module up
 _spec.loader.exec_module(_scans)
 
-CONFIGS = ("gt", "stereo", "relief")
+CONFIGS = ("gt", "stereo", "relief", "plain-vote")
 
 
 def map_rms_m(result, world, T_true_world: np.ndarray | None) -> float:
@@ -59,7 +66,11 @@ def config(name: str, frame_step: int = 1):
     cfg = RegistrationConfig()
     cfg.depth.frame_step = frame_step
     cfg.depth.source = "groundtruth" if name == "gt" else "stereo"
-    cfg.relief.enabled = name == "relief"
+    cfg.relief.enabled = name in ("relief", "plain-vote")
+    if name == "plain-vote":
+        cfg.vote.incidence_weight_exp = 0.0
+        cfg.measure.crack_seg_valley_share = 0.0
+        cfg.regions.cut_needs_mean_vote = ()
     return cfg
 
 
@@ -154,7 +165,10 @@ COLUMNS = (
 
 
 def print_table(rows: list[dict]) -> None:
-    table = Table(title="registration (oracle evidence; gt = ground-truth depth, the baseline)")
+    table = Table(
+        title="registration (oracle evidence: gt = ground-truth depth is the baseline; "
+        "classifier's detections: plain-vote is)"
+    )
     for _, title, _, _ in COLUMNS:
         table.add_column(title)
     for r in rows:
@@ -174,10 +188,11 @@ def plot(rows: list[dict], path: Path) -> None:
 
     keys = ("area_err", "depth_err", "volume_err", "length_err")
     fig, ax = plt.subplots(figsize=(7, 3.5))
-    for k, name in enumerate(CONFIGS):
+    names = [c for c in CONFIGS if any(r["config"] == c for r in rows)]
+    for k, name in enumerate(names):
         vals = [[r[key] for r in rows if r["config"] == name and r[key] is not None] for key in keys]
         med = [np.median(v) if v else np.nan for v in vals]
-        ax.bar(np.arange(len(keys)) + 0.27 * (k - 1), med, 0.27, label=name)
+        ax.bar(np.arange(len(keys)) + 0.27 * (k - (len(names) - 1) / 2), med, 0.27, label=name)
     ax.set_xticks(range(len(keys)), ["area", "max depth", "volume", "crack length"])
     ax.set_ylabel("median |relative error|")
     ax.axhline(0.06, color="k", lw=0.5, ls=":")
@@ -208,7 +223,9 @@ def run_seeds(seeds: list[int], out: Path, configs: tuple[str, ...]) -> list[dic
     return rows
 
 
-def run_log(log: Path, traj: Path, frame_step: int, configs: tuple[str, ...]) -> list[dict]:
+def run_log(
+    log: Path, traj: Path, frame_step: int, configs: tuple[str, ...], detections: Path | None = None
+) -> list[dict]:
     from flightlog import FlightLog
     from registration import evaluate, register
     from sim.world import BridgeWorld, WorldConfig
@@ -219,8 +236,10 @@ def run_log(log: Path, traj: Path, frame_step: int, configs: tuple[str, ...]) ->
         world = BridgeWorld(WorldConfig.from_yaml(log / "world.yaml"))
     rows = []
     for name in configs:
-        result = register(flight, traj, "oracle", config(name, frame_step), progress=True)
-        rows.append(row(log.name, name, result, evaluate(result, flight.defects_truth()), world))
+        evidence = "oracle" if detections is None else detections
+        result = register(flight, traj, evidence, config(name, frame_step), progress=True)
+        label = log.parent.name if log.name == "log" else log.name  # a demo output: OUT/log
+        rows.append(row(label, name, result, evaluate(result, flight.defects_truth()), world))
     return rows
 
 
@@ -230,7 +249,8 @@ def main() -> None:
     ap.add_argument("--log", type=Path, help="a flown simulated log (bridgescan simulate) instead of scans")
     ap.add_argument("--traj", type=Path, help="its trajectory (VIO/SLAM, TUM)")
     ap.add_argument("--frame-step", type=int, default=1, help="use every n-th stereo pair (--log)")
-    ap.add_argument("--configs", nargs="+", default=list(CONFIGS), choices=CONFIGS)
+    ap.add_argument("--detections", type=Path, help="the classifier's detections.jsonl for --log")
+    ap.add_argument("--configs", nargs="+", default=list(CONFIGS[:3]), choices=CONFIGS)
     ap.add_argument("--out", type=Path, default=Path("/tmp/bench_registration"))
     args = ap.parse_args()
     import cv2
@@ -241,7 +261,7 @@ def main() -> None:
     if args.log:
         if not args.traj:
             ap.error("--log needs --traj")
-        rows = run_log(args.log, args.traj, args.frame_step, configs)
+        rows = run_log(args.log, args.traj, args.frame_step, configs, args.detections)
     else:
         rows = run_seeds(args.seeds, args.out, configs)
     print_table(rows)

@@ -47,6 +47,8 @@ class VoteConfig(_Model):
     min_views: int = Field(2, ge=1)  # cells seen in fewer views are not decided
     thresholds: dict[str, float] = Field(default_factory=lambda: {"crack": 0.5, "spalling": 0.5})
     max_incidence_rad: float = Field(1.2, gt=0.0)  # grazing views are not counted
+    # a view weighs cos(incidence)^this on a cell (registration/vote.py); 0: every view alike
+    incidence_weight_exp: float = Field(2.0, ge=0.0)
     max_range_m: float = Field(4.0, gt=0.0)
     crack_min_fraction: float = Field(0.3, gt=0.0, le=1.0)  # share of views with crack pixels on a cell
     spall_min_fraction: float = Field(0.5, gt=0.0, le=1.0)  # mean share of a cell's rays on a cavity
@@ -64,6 +66,10 @@ class RegionConfig(_Model):
     # classes whose groups without fine pixels (the classifier's windows alone: no crack line, no
     # cavity in any view) are not regions
     require_fine: tuple[str, ...] = ("spalling", "crack")
+    # classes whose region, cut to its fine pixels, must still be voted the class on average (mean
+    # probability over its cells >= the class's vote threshold): a dark blob or line at the
+    # windows' edge, where the views mostly voted plain concrete, is not a spall or a crack
+    cut_needs_mean_vote: tuple[str, ...] = ("spalling", "crack")
 
 
 class CrackWidthConfig(_Model):
@@ -109,6 +115,10 @@ class MeasureConfig(_Model):
     crack_footprint_px: int = Field(4, ge=1)  # crack pixels this close to the region's projected cells
     crack_seg_block_px: int = Field(15, ge=3)  # black-hat size for crack pixels in crack windows
     crack_seg_k_sigma: float = Field(3.0, gt=0.0)
+    # a crack is a valley narrower than this (px): a black-hat this wide recovers at least
+    # `crack_seg_valley_share` of its darkening (median); broad stains and streaks are not cracks
+    crack_seg_valley_px: int = Field(5, ge=3)
+    crack_seg_valley_share: float = Field(0.5, ge=0.0, le=1.0)
     # spall pixels in spalling windows (evidence.spall_pixels): dark compact blobs; the region's
     # cells are cut to where views saw them (the windows' union is 2-3x a small spall)
     spall_seg: bool = True

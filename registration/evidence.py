@@ -14,6 +14,7 @@ from typing import Protocol
 
 import cv2
 import numpy as np
+from scipy import ndimage
 
 from flightlog import CLASS_ID, DEFECT_CLASSES, FlightLog, LogError
 
@@ -37,25 +38,46 @@ class EvidenceSource(Protocol):
     def evidence(self, t_ns: int, image: np.ndarray) -> ImageEvidence | None: ...
 
 
+def blackhat(image: np.ndarray, size_px: int, blur_px: int) -> np.ndarray:
+    """Morphological black-hat (closing minus image) with an ellipse `size_px` wide, after a
+    `blur_px` Gaussian: how much darker a pixel is than the surface around it, for dark structures
+    narrower than the element."""
+    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size_px, size_px))
+    blur = cv2.GaussianBlur(image, (blur_px, blur_px), 0)
+    return cv2.morphologyEx(blur, cv2.MORPH_BLACKHAT, k).astype(np.float32)
+
+
 def dark_outliers(
     image: np.ndarray, region: np.ndarray, block_px: int, blur_px: int, k_sigma: float
 ) -> np.ndarray:
-    """Pixels of `region` darker than their surroundings: the morphological black-hat (an ellipse
-    `block_px` wide, after a `blur_px` Gaussian) above the region's median + k robust sigma."""
-    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (block_px, block_px))
-    blur = cv2.GaussianBlur(image, (blur_px, blur_px), 0)
-    bh = cv2.morphologyEx(blur, cv2.MORPH_BLACKHAT, k).astype(np.float32)
+    """Pixels of `region` darker than their surroundings: the black-hat (`blackhat`, `block_px`)
+    above the region's median + k robust sigma."""
+    bh = blackhat(image, block_px, blur_px)
     vals = bh[region]
     med = float(np.median(vals))
     sigma = 1.4826 * float(np.median(np.abs(vals - med))) + 1e-3
     return (bh > med + k_sigma * sigma) & region
 
 
-def crack_pixels(image: np.ndarray, region: np.ndarray, block_px: int, k_sigma: float) -> np.ndarray:
-    """Thin dark lines inside `region` (bool): morphological black-hat above median + k robust sigma."""
+@dataclass(frozen=True)
+class CrackSegmentation:
+    """Settings of `crack_pixels` (MeasureConfig.crack_seg_*)."""
+
+    block_px: int  # black-hat element: dark lines narrower than this are found
+    k_sigma: float  # threshold above the windows' median black-hat, in robust sigma
+    valley_px: int  # a crack's dark valley is narrower than this ...
+    valley_share: float  # ... so a narrow element recovers at least this share of its darkening
+
+
+def crack_pixels(image: np.ndarray, region: np.ndarray, seg: CrackSegmentation) -> np.ndarray:
+    """Thin dark lines inside `region` (bool): the black-hat above median + k robust sigma, as
+    elongated components whose darkening a narrow element (`seg.valley_px`) mostly recovers. A crack
+    is a sharp valley a few pixels wide; a weathering stain or streak is a broad shallow band, which
+    only the wide element sees (median share of the narrow element's black-hat below
+    `seg.valley_share`)."""
     if not region.any():
         return np.zeros_like(region)
-    mask = dark_outliers(image, region, block_px, 3, k_sigma)
+    mask = dark_outliers(image, region, seg.block_px, 3, seg.k_sigma)
     n, lab, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
     keep = np.zeros(n, bool)
     if n > 1:
@@ -64,6 +86,10 @@ def crack_pixels(image: np.ndarray, region: np.ndarray, block_px: int, k_sigma: 
         keep[1:] = (stats[1:, cv2.CC_STAT_AREA] >= 6) & (
             long_side >= 2.5 * np.sqrt(stats[1:, cv2.CC_STAT_AREA])
         )
+    if keep.any():
+        share = blackhat(image, seg.valley_px, 3) / np.maximum(blackhat(image, seg.block_px, 3), 1.0)
+        cand = np.flatnonzero(keep)
+        keep[cand] = np.asarray(ndimage.median(share, lab, index=cand)) >= seg.valley_share
     return keep[lab]
 
 
@@ -112,8 +138,8 @@ class DetectionEvidence:
         path: Path | str,
         camera: str = "cam0",
         thresholds: dict[str, float] | None = None,
-        crack_block_px: int = 15,
-        crack_k_sigma: float = 3.0,
+        *,
+        crack_seg: CrackSegmentation,
         tolerance_ns: int = 1_000_000,
         spall_seg: tuple[float, float, float] | None = None,
     ):
@@ -126,7 +152,7 @@ class DetectionEvidence:
         self.frames = sorted(frames, key=lambda f: f.t_ns)
         self.t_ns = np.array([f.t_ns for f in self.frames], dtype=np.int64)
         self.thresholds = thresholds or {"crack": 0.5, "spalling": 0.5}
-        self.crack_block_px, self.crack_k_sigma = crack_block_px, crack_k_sigma
+        self.crack_seg = crack_seg
         self.tolerance_ns = tolerance_ns
         # (block_windows, k_sigma, min_size) of `spall_pixels` (MeasureConfig.spall_seg_*); None: off
         self.spall_seg = spall_seg
@@ -181,7 +207,7 @@ class DetectionEvidence:
                     spall_w.append(w.w)
         with np.errstate(invalid="ignore", divide="ignore"):
             probs = acc / n[..., None]
-        mask = crack_pixels(image, crack_region, self.crack_block_px, self.crack_k_sigma)
+        mask = crack_pixels(image, crack_region, self.crack_seg)
         spall = None
         if self.spall_seg is not None:
             spall = spall_pixels(image, spall_region, float(np.median(spall_w or [0])), *self.spall_seg)
@@ -195,8 +221,12 @@ class DetectionEvidence:
         )
 
 
+ORACLE_CRACK_ZONE = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (15, 15))  # 7 px around a crack
+
+
 class OracleEvidence:
-    """Ground-truth label images as evidence (simulated logs; a test and benchmark mode)."""
+    """Ground-truth label images as evidence (simulated logs; a test and benchmark mode): what a
+    perfect classifier and segmentation would give."""
 
     name = "oracle"
 
@@ -217,7 +247,10 @@ class OracleEvidence:
                 self.log.mav0, f"label image at t_ns={t_ns} is {labels.shape}, image {image.shape}"
             )
         lab = np.clip(labels.astype(np.int64), 0, len(DEFECT_CLASSES) - 1)
-        probs = np.eye(len(DEFECT_CLASSES), dtype=np.float32)[lab]
+        # a perfect window classifier calls crack the windows around a crack, not only its pixels
+        # (the crack mask below stays the exact line)
+        zone = cv2.dilate((lab == CRACK).astype(np.uint8), ORACLE_CRACK_ZONE) > 0
+        probs = np.eye(len(DEFECT_CLASSES), dtype=np.float32)[np.where(zone & (lab == 0), CRACK, lab)]
         boxes, cls = [], []
         for c in (CRACK, SPALLING):
             _, _, stats, _ = cv2.connectedComponentsWithStats((lab == c).astype(np.uint8), connectivity=8)

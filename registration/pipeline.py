@@ -14,7 +14,7 @@ from flightlog import FlightLog, Trajectory, read_tum
 from registration.align import WorldAlignment, estimate_alignment
 from registration.config import RegistrationConfig
 from registration.depth_steps import DepthStepCollector, DepthStepFinding, EdgeCells, edge_fraction, findings
-from registration.evidence import DetectionEvidence, EvidenceSource, OracleEvidence
+from registration.evidence import CrackSegmentation, DetectionEvidence, EvidenceSource, OracleEvidence
 from registration.frames import FrameSource, ViewPoints
 from registration.fusion import SurfaceMap, TsdfFusion
 from registration.georef import GeoAnchor, anchor_of
@@ -95,11 +95,15 @@ def _evidence(flight: FlightLog, detections, cfg: RegistrationConfig) -> Evidenc
             detections,
             cfg.camera,
             cfg.vote.thresholds,
-            cfg.measure.crack_seg_block_px,
-            cfg.measure.crack_seg_k_sigma,
+            crack_seg=CrackSegmentation(
+                (m := cfg.measure).crack_seg_block_px,
+                m.crack_seg_k_sigma,
+                m.crack_seg_valley_px,
+                m.crack_seg_valley_share,
+            ),
             spall_seg=(
                 (m.spall_seg_block_windows, m.spall_seg_k_sigma, m.spall_seg_min_size_windows)
-                if (m := cfg.measure).spall_seg
+                if m.spall_seg
                 else None
             ),
         )

@@ -49,8 +49,10 @@ def group_regions(
     plus the classifier's decided cells, grouped; a group with fine pixels is cut to them (the
     windows' union is 2-3x a small defect), one without keeps the classifier's cells. For the
     classes in `cfg.fine_needs_votes` a group of fine pixels only, which the vote did not decide,
-    is dropped; for those in `cfg.require_fine` a group without fine pixels is."""
+    is dropped; for those in `cfg.require_fine` a group without fine pixels is; for those in
+    `cfg.cut_needs_mean_vote` a cut group whose cells are not voted the class on average is."""
     decided = votes.decide(vote_cfg)
+    probs = votes.mean()
     area = surface.vertex_area_m2
     seen = votes.views >= vote_cfg.min_views
     fine = {
@@ -76,6 +78,10 @@ def group_regions(
                     parts = cluster_cells(surface.vertices_world[cells], cfg.merge_gap_m.get(name, 0.02))
                     score = np.bincount(parts, weights=votes.spall_sum[cells])
                     cells = cells[parts == int(np.argmax(score))]
+                if name in cfg.cut_needs_mean_vote and not (
+                    np.nan_to_num(probs[cells, cls]).mean() >= vote_cfg.thresholds.get(name, 0.5)
+                ):
+                    continue  # the pixels lie where the views mostly voted another class
             if len(cells) < cfg.min_cells.get(name, 1) or area[cells].sum() < cfg.min_area_m2.get(name, 0.0):
                 continue
             out.append(Region(cls, cells, cut))

@@ -1,6 +1,12 @@
 """The multi-view vote on the surface map (CSSC paper): each view casts its pixels onto the mesh;
 a cell takes, per view, the mean class probabilities of the pixels that hit it, and the per-view
-means are averaged across views. Crack pixels are cast at full resolution and counted per view."""
+means are averaged across views. Crack pixels are cast at full resolution and counted per view.
+
+The average is weighted by how well each view places its pixels on the surface: a view's lateral
+placement error on the surface grows as 1 / cos(incidence) (a pose or depth error moves an oblique
+ray's hit along the surface), so a view weighs cos(incidence)^`VoteConfig.incidence_weight_exp`
+(2: inverse variance). Counts of views (coverage, `min_views`) are not weighted.
+"""
 
 from __future__ import annotations
 
@@ -30,35 +36,43 @@ class ViewRecord:
 
 @dataclass
 class CellVotes:
-    """Running sums of the vote per surface cell."""
+    """Running sums of the vote per surface cell; sums are weighted by each view's weight on the
+    cell (module docstring), counts are not."""
 
     n_cells: int
     prob_sum: np.ndarray = field(init=False)
+    weight: np.ndarray = field(init=False)
     views: np.ndarray = field(init=False)
-    crack_views: np.ndarray = field(init=False)
+    crack_sum: np.ndarray = field(init=False)
+    crack_weight: np.ndarray = field(init=False)
     spall_sum: np.ndarray = field(init=False)
+    spall_weight: np.ndarray = field(init=False)
     spall_seen: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
         self.prob_sum = np.zeros((self.n_cells, len(DEFECT_CLASSES)))
-        self.views = np.zeros(self.n_cells, np.int32)
-        self.crack_views = np.zeros(self.n_cells, np.int32)
-        self.spall_sum = np.zeros(self.n_cells)  # per view: the share of the cell's rays on a cavity
+        self.weight = np.zeros(self.n_cells)  # summed weights of the views that classified the cell
+        self.views = np.zeros(self.n_cells, np.int32)  # views that classified the cell
+        self.crack_sum = np.zeros(self.n_cells)  # summed weights of the views with crack pixels on it
+        self.crack_weight = np.zeros(self.n_cells)  # ... of the views that classified it or had them
+        self.spall_sum = np.zeros(self.n_cells)  # per view: weight x share of the rays on a cavity
+        self.spall_weight = np.zeros(self.n_cells)
         self.spall_seen = np.zeros(self.n_cells, np.int32)  # views that looked for a cavity on the cell
 
     def mean(self) -> np.ndarray:
-        """(N, C) mean probabilities (NaN for cells no view classified)."""
+        """(N, C) weighted mean probabilities (NaN for cells no view classified)."""
         with np.errstate(invalid="ignore", divide="ignore"):
-            return self.prob_sum / self.views[:, None]
+            return self.prob_sum / np.where(self.views > 0, self.weight, np.nan)[:, None]
 
     def crack_fraction(self) -> np.ndarray:
-        """(N,) share of a cell's classifying views that had crack pixels on it."""
-        return np.where(self.views > 0, self.crack_views / np.maximum(self.views, 1), 0.0)
+        """(N,) weighted share of the views that looked at a cell (classified it, or cast crack pixels
+        on it between the classifying rays) that had crack pixels on it."""
+        return np.where(self.crack_weight > 0, self.crack_sum / np.maximum(self.crack_weight, 1e-12), 0.0)
 
     def spall_fraction(self) -> np.ndarray:
-        """(N,) mean over the views that looked for a cavity on a cell of the share of its rays on one
-        (0.5: the cavity's outline, like a pixel's majority)."""
-        return np.where(self.spall_seen > 0, self.spall_sum / np.maximum(self.spall_seen, 1), 0.0)
+        """(N,) weighted mean over the views that looked for a cavity on a cell of the share of its
+        rays on one (0.5: the cavity's outline, like a pixel's majority)."""
+        return np.where(self.spall_weight > 0, self.spall_sum / np.maximum(self.spall_weight, 1e-12), 0.0)
 
     def decide(self, cfg: VoteConfig) -> np.ndarray:
         """Class id per cell: the most probable defect class at or above its threshold, else 0; -1 where
@@ -94,7 +108,8 @@ class PixelRays:
 
 
 def cast_pixels(surface: SurfaceMap, T_world_cam: np.ndarray, dirs_cam: np.ndarray, cfg: VoteConfig):
-    """(vertex id or -1, range m) of rays through pixels; grazing or far hits count as misses."""
+    """(vertex id or -1, range m, weight) of rays through pixels; grazing or far hits count as
+    misses; the weight is cos(incidence)^`cfg.incidence_weight_exp` (module docstring)."""
     R, o = T_world_cam[:3, :3], T_world_cam[:3, 3]
     d = dirs_cam @ R.T
     hit = surface.cast(np.broadcast_to(o, d.shape), d)
@@ -104,7 +119,15 @@ def cast_pixels(surface: SurfaceMap, T_world_cam: np.ndarray, dirs_cam: np.ndarr
         & (hit["t_hit"] <= cfg.max_range_m)
     )
     vid = np.where(ok, hit["vertex"], -1)
-    return vid, np.where(ok, hit["t_hit"], np.inf)
+    weight = np.clip(hit["cos_incidence"], 0.0, 1.0) ** cfg.incidence_weight_exp
+    return vid, np.where(ok, hit["t_hit"], np.inf), np.where(ok, weight, 0.0)
+
+
+def _per_cell(vid: np.ndarray, values: np.ndarray, n_cells: int) -> tuple[np.ndarray, np.ndarray]:
+    """(cells, mean of `values` over each cell's rays) for the rays with vid >= 0."""
+    cnt = np.bincount(vid, minlength=n_cells)
+    cells = np.nonzero(cnt)[0]
+    return cells, np.bincount(vid, weights=values, minlength=n_cells)[cells] / cnt[cells]
 
 
 class MultiViewVoter:
@@ -118,7 +141,7 @@ class MultiViewVoter:
 
     def add_view(self, index: int, t_ns: int, T_world_cam: np.ndarray, ev: ImageEvidence) -> None:
         n_cells = len(self.surface)
-        vid, rng = cast_pixels(self.surface, T_world_cam, self.rays.dirs, self.cfg)
+        vid, rng, w_ray = cast_pixels(self.surface, T_world_cam, self.rays.dirs, self.cfg)
         p = ev.probs[self.rays.v, self.rays.u]
         classified = (vid >= 0) & np.all(np.isfinite(p), axis=1)
         hit = vid >= 0
@@ -136,27 +159,33 @@ class MultiViewVoter:
                 ev.box_class,
             )
         )
+        votes = self.votes
+        w_view = np.zeros(n_cells)  # this view's weight on each cell it classified
         if classified.any():
             v = vid[classified]
-            cnt = np.bincount(v, minlength=n_cells)
-            seen = np.nonzero(cnt)[0]
+            seen, w = _per_cell(v, w_ray[classified], n_cells)
             for c in range(p.shape[1]):
-                s = np.bincount(v, weights=p[classified, c], minlength=n_cells)
-                self.votes.prob_sum[seen, c] += s[seen] / cnt[seen]
-            self.votes.views[seen] += 1
+                _, pc = _per_cell(v, p[classified, c], n_cells)
+                votes.prob_sum[seen, c] += w * pc
+            votes.weight[seen] += w
+            votes.views[seen] += 1
+            w_view[seen] = w
         if ev.spall_mask is not None:  # on the ray grid, whose rays were cast above
             use = hit if ev.spall_searched is None else hit & ev.spall_searched[self.rays.v, self.rays.u]
             if use.any():
-                cnt = np.bincount(vid[use], minlength=n_cells)
-                on = np.bincount(
-                    vid[use], weights=ev.spall_mask[self.rays.v, self.rays.u][use], minlength=n_cells
-                )
-                looked = np.nonzero(cnt)[0]
-                self.votes.spall_sum[looked] += on[looked] / cnt[looked]
-                self.votes.spall_seen[looked] += 1
+                looked, w = _per_cell(vid[use], w_ray[use], n_cells)
+                _, on = _per_cell(vid[use], ev.spall_mask[self.rays.v, self.rays.u][use], n_cells)
+                votes.spall_sum[looked] += w * on
+                votes.spall_weight[looked] += w
+                votes.spall_seen[looked] += 1
         if ev.crack_mask.any():
             yy, xx = np.nonzero(ev.crack_mask)
             d = PixelRays.of(self.cam, np.stack([xx, yy], axis=1).astype(np.float64))
-            cv, _ = cast_pixels(self.surface, T_world_cam, d, self.cfg)
-            cv = np.unique(cv[cv >= 0])
-            self.votes.crack_views[cv] += 1
+            cv, _, cw = cast_pixels(self.surface, T_world_cam, d, self.cfg)
+            if (cv >= 0).any():
+                on, w = _per_cell(cv[cv >= 0], cw[cv >= 0], n_cells)
+                # cells between the classifying grid's rays count as looked at too (fraction <= 1)
+                extra = w_view[on] == 0
+                votes.crack_sum[on] += np.where(extra, w, w_view[on])
+                votes.crack_weight[on[extra]] += w[extra]
+        votes.crack_weight += w_view

@@ -1,17 +1,20 @@
-"""Fine pixels inside the classifier's windows: cavities segmented in one image (spall_pixels), and
-regions on the map cut to the cells where views saw them, needing both the vote and the pixels."""
+"""Fine pixels inside the classifier's windows: cavities and crack lines segmented in one image
+(spall_pixels, crack_pixels); the vote on the map, where an oblique view counts cos(incidence)^2
+against a head-on one; and regions cut to the cells where views saw the pixels, needing both the
+vote and the pixels."""
 
 from __future__ import annotations
 
 import cv2
 import numpy as np
+import pytest
 
-from flightlog import CLASS_ID
+from flightlog import CLASS_ID, DEFECT_CLASSES, CameraCalibration
 from registration.config import RegionConfig, VoteConfig
-from registration.evidence import spall_pixels
+from registration.evidence import CrackSegmentation, ImageEvidence, crack_pixels, spall_pixels
 from registration.fusion import SurfaceMap
 from registration.regions import group_regions
-from registration.vote import CellVotes
+from registration.vote import CellVotes, MultiViewVoter
 
 CRACK, SPALLING = CLASS_ID["crack"], CLASS_ID["spalling"]
 
@@ -45,6 +48,28 @@ def test_spall_pixels_find_the_cavity_not_tie_holes_or_stains():
     assert not spall_pixels(img, left, 60.0, 1.5, 3.0, 0.16)[cavity].any()
 
 
+def test_crack_pixels_keep_the_sharp_line_not_a_broad_stain():
+    h, w = 200, 200
+    img = _concrete(h, w, 2)
+    yy, xx = np.mgrid[0:h, 0:w]
+    centre = 60 + 6 * np.sin(yy / 25.0)  # a wavy crack 2 px wide, 35 grey levels dark
+    crack = (np.abs(xx - centre) <= 1.0) & (yy > 15) & (yy < 185)
+    img[crack] -= 35.0
+    band = np.exp(-0.5 * ((xx - 140) / 3.0) ** 2) * ((yy > 30) & (yy < 170))  # a stain ~9 px wide
+    img *= 1.0 - 0.22 * band
+    img = np.clip(img, 0, 255).astype(np.uint8)
+    region = np.ones((h, w), bool)
+    stain = band > 0.5
+    seg = CrackSegmentation(block_px=15, k_sigma=3.0, valley_px=5, valley_share=0.5)
+    without = crack_pixels(img, region, CrackSegmentation(15, 3.0, 5, 0.0))
+    assert without[stain].mean() > 0.3  # the wide black-hat alone reads the stain as a crack ...
+    mask = crack_pixels(img, region, seg)
+    assert not mask[stain].any()  # ... the valley test does not
+    near = cv2.dilate(crack.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+    assert (mask & crack).sum() >= 0.8 * crack.sum()
+    assert (mask & ~near).sum() <= 0.1 * crack.sum()
+
+
 def _grid_surface(n: int, cell_m: float = 0.01) -> SurfaceMap:
     """A flat n x n vertex grid in the plane z = 0, two triangles per square."""
     iy, ix = np.mgrid[0:n, 0:n]
@@ -60,32 +85,87 @@ def _block(n: int, x0: int, y0: int, size: int) -> np.ndarray:
     return ((ix >= x0) & (ix < x0 + size) & (iy >= y0) & (iy < y0 + size)).ravel()
 
 
-def test_regions_are_cut_to_fine_cells_and_need_votes_and_pixels():
+def test_regions_are_cut_to_fine_cells_and_need_votes_pixels_and_a_mean_vote():
     n = 80
     surface = _grid_surface(n)
     votes = CellVotes(len(surface))
     views = 6
-    votes.views[:] = views
+    votes.views[:] = views  # views of weight 1 each
+    votes.weight[:] = views
+    votes.crack_weight[:] = views
     votes.prob_sum[:, 0] = views  # plain concrete everywhere ...
     decided_spall = _block(n, 5, 5, 25)  # ... but the windows' union around a spall,
     cavity = _block(n, 13, 13, 9)  # whose cavity the views segmented (5 of 6 saw each cell)
     lone_cavity = _block(n, 50, 5, 8)  # a dark blob the vote did not decide
     windows_only = _block(n, 5, 50, 20)  # spalling windows in which no view saw a cavity
+    decided_edge = _block(n, 62, 20, 8)  # spalling windows whose edge touches a dark blob
+    edge_cavity = _block(n, 66, 24, 12)  # mostly where the views voted plain concrete
     decided_crack = _block(n, 45, 45, 25)
     crack_line = decided_crack & (np.mgrid[0:n, 0:n][1].ravel() == 55)
-    for m, cls in ((decided_spall, SPALLING), (windows_only, SPALLING), (decided_crack, CRACK)):
+    for m, cls in (
+        (decided_spall, SPALLING),
+        (windows_only, SPALLING),
+        (decided_edge, SPALLING),
+        (decided_crack, CRACK),
+    ):
         votes.prob_sum[m] = 0.0
         votes.prob_sum[m, cls] = views
-    votes.spall_seen[decided_spall | lone_cavity] = views
-    votes.spall_sum[cavity | lone_cavity] = 5.0
-    votes.crack_views[crack_line] = 4
+    looked = decided_spall | lone_cavity | decided_edge | edge_cavity
+    votes.spall_seen[looked] = views
+    votes.spall_weight[looked] = views
+    votes.spall_sum[cavity | lone_cavity | edge_cavity] = 5.0
+    votes.crack_sum[crack_line] = 4
     regions = group_regions(surface, votes, VoteConfig(), RegionConfig())
     assert sorted(r.kind for r in regions) == ["crack", "spalling"]
     spall = next(r for r in regions if r.kind == "spalling")
     assert spall.fine and set(spall.cells) == set(np.flatnonzero(cavity))
     crack = next(r for r in regions if r.kind == "crack")
     assert crack.fine and set(crack.cells) == set(np.flatnonzero(crack_line))
-    # without the requirements the lone blob and the windows alone are regions too
-    loose = RegionConfig(fine_needs_votes=(), require_fine=())
+    # without the requirements the lone blob, the windows alone and the blob at the windows' edge
+    # are regions too
+    loose = RegionConfig(fine_needs_votes=(), require_fine=(), cut_needs_mean_vote=())
     kinds = sorted(r.kind for r in group_regions(surface, votes, VoteConfig(), loose))
-    assert kinds == ["crack", "spalling", "spalling", "spalling"]
+    assert kinds == ["crack"] + ["spalling"] * 4
+    edge = RegionConfig(cut_needs_mean_vote=())
+    cut = [set(r.cells) for r in group_regions(surface, votes, VoteConfig(), edge)]
+    assert set(np.flatnonzero(edge_cavity)) in cut
+
+
+W = H = 100  # the voting views' image size
+
+
+def _looking_at(target: np.ndarray, eye: np.ndarray) -> np.ndarray:
+    """T_world_cam of a camera at `eye` whose optical axis (+z) points at `target`."""
+    z = target - eye
+    z /= np.linalg.norm(z)
+    x = np.cross([0.0, 1.0, 0.0], z)
+    x /= np.linalg.norm(x)
+    T = np.eye(4)
+    T[:3, :3] = np.stack([x, np.cross(z, x), z], axis=1)
+    T[:3, 3] = eye
+    return T
+
+
+def _uniform_evidence(crack: bool) -> ImageEvidence:
+    probs = np.zeros((H, W, len(DEFECT_CLASSES)), np.float32)
+    probs[..., CRACK if crack else 0] = 1.0
+    return ImageEvidence(probs, np.full((H, W), crack), np.zeros((0, 4), np.int64), np.zeros(0, np.int64))
+
+
+@pytest.mark.parametrize(("exp", "expected"), [(2.0, 0.25 / 1.25), (0.0, 0.5)])
+def test_an_oblique_view_weighs_cos_squared_of_its_incidence(exp: float, expected: float):
+    surface = _grid_surface(101)  # 1 m square
+    cam = CameraCalibration(np.eye(4), (W, H), (200.0, 200.0, W / 2, H / 2))
+    voter = MultiViewVoter(surface, cam, VoteConfig(pixel_step=1, incidence_weight_exp=exp))
+    centre = np.array([0.5, 0.5, 0.0])
+    head_on = _looking_at(centre, centre + np.array([0.0, 0.0, 1.0]))
+    voter.add_view(0, 0, head_on, _uniform_evidence(crack=False))
+    oblique = np.radians(60.0)
+    eye = centre + np.array([np.sin(oblique), 0.0, np.cos(oblique)])
+    voter.add_view(1, 1, _looking_at(centre, eye), _uniform_evidence(crack=True))  # cos^2 = 1/4
+    votes = voter.votes
+    near = np.linalg.norm(surface.vertices_world - centre, axis=1) <= 0.03
+    both = near & (votes.views == 2)
+    assert both.sum() >= 20  # both views counted on the cells around the centre, weights or not
+    assert np.median(votes.mean()[both, CRACK]) == pytest.approx(expected, abs=0.02)
+    assert np.median(votes.crack_fraction()[both]) == pytest.approx(expected, abs=0.02)
