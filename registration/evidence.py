@@ -47,16 +47,20 @@ def blackhat(image: np.ndarray, size_px: int, blur_px: int) -> np.ndarray:
     return cv2.morphologyEx(blur, cv2.MORPH_BLACKHAT, k).astype(np.float32)
 
 
+def above_robust(values: np.ndarray, region: np.ndarray, k_sigma: float) -> np.ndarray:
+    """Pixels of `region` whose value is above the region's median + k robust sigma (MAD)."""
+    vals = values[region]
+    med = float(np.median(vals))
+    sigma = 1.4826 * float(np.median(np.abs(vals - med))) + 1e-3
+    return (values > med + k_sigma * sigma) & region
+
+
 def dark_outliers(
     image: np.ndarray, region: np.ndarray, block_px: int, blur_px: int, k_sigma: float
 ) -> np.ndarray:
     """Pixels of `region` darker than their surroundings: the black-hat (`blackhat`, `block_px`)
     above the region's median + k robust sigma."""
-    bh = blackhat(image, block_px, blur_px)
-    vals = bh[region]
-    med = float(np.median(vals))
-    sigma = 1.4826 * float(np.median(np.abs(vals - med))) + 1e-3
-    return (bh > med + k_sigma * sigma) & region
+    return above_robust(blackhat(image, block_px, blur_px), region, k_sigma)
 
 
 @dataclass(frozen=True)
@@ -77,7 +81,8 @@ def crack_pixels(image: np.ndarray, region: np.ndarray, seg: CrackSegmentation) 
     `seg.valley_share`)."""
     if not region.any():
         return np.zeros_like(region)
-    mask = dark_outliers(image, region, seg.block_px, 3, seg.k_sigma)
+    bh = blackhat(image, seg.block_px, 3)
+    mask = above_robust(bh, region, seg.k_sigma)
     n, lab, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
     keep = np.zeros(n, bool)
     if n > 1:
@@ -87,7 +92,7 @@ def crack_pixels(image: np.ndarray, region: np.ndarray, seg: CrackSegmentation) 
             long_side >= 2.5 * np.sqrt(stats[1:, cv2.CC_STAT_AREA])
         )
     if keep.any():
-        share = blackhat(image, seg.valley_px, 3) / np.maximum(blackhat(image, seg.block_px, 3), 1.0)
+        share = blackhat(image, seg.valley_px, 3) / np.maximum(bh, 1.0)
         cand = np.flatnonzero(keep)
         keep[cand] = np.asarray(ndimage.median(share, lab, index=cand)) >= seg.valley_share
     return keep[lab]
