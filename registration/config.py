@@ -113,11 +113,14 @@ class MeasureConfig(_Model):
     width_views: int = Field(5, ge=1)  # crack width from this many best views
     crack_width: CrackWidthConfig = Field(default_factory=CrackWidthConfig)
     crack_footprint_px: int = Field(4, ge=1)  # crack pixels this close to the region's projected cells
-    crack_seg_block_px: int = Field(15, ge=3)  # black-hat size for crack pixels in crack windows
+    # black-hat size for crack pixels in crack windows (px; dark lines narrower than this are found):
+    # 15 px suits the demo's ~5 mm/px; at a finer GSD make it ~3x the widest crack in pixels
+    crack_seg_block_px: int = Field(15, ge=3)
     crack_seg_k_sigma: float = Field(3.0, gt=0.0)
-    # a crack is a valley narrower than this (px): a black-hat this wide recovers at least
-    # `crack_seg_valley_share` of its darkening (median); broad stains and streaks are not cracks
-    crack_seg_valley_px: int = Field(5, ge=3)
+    # a crack is a valley narrower than this share of the block: a black-hat that wide (5 px for
+    # 15) recovers at least `crack_seg_valley_share` of its darkening (median over the line);
+    # broad stains and weathering streaks are not cracks
+    crack_seg_valley_fraction: float = Field(1 / 3, gt=0.0, lt=1.0)
     crack_seg_valley_share: float = Field(0.5, ge=0.0, le=1.0)
     # spall pixels in spalling windows (evidence.spall_pixels): dark compact blobs; the region's
     # cells are cut to where views saw them (the windows' union is 2-3x a small spall)

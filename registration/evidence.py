@@ -69,8 +69,13 @@ class CrackSegmentation:
 
     block_px: int  # black-hat element: dark lines narrower than this are found
     k_sigma: float  # threshold above the windows' median black-hat, in robust sigma
-    valley_px: int  # a crack's dark valley is narrower than this ...
-    valley_share: float  # ... so a narrow element recovers at least this share of its darkening
+    valley_fraction: float  # a crack's dark valley is narrower than this share of the block ...
+    valley_share: float  # ... so an element that narrow recovers at least this share of its darkening
+
+    @property
+    def valley_px(self) -> int:
+        """The narrow element (odd, >= 3 px): 5 px for the 15 px block."""
+        return max(3, int(2 * round(self.block_px * self.valley_fraction / 2) + 1))
 
 
 def crack_pixels(image: np.ndarray, region: np.ndarray, seg: CrackSegmentation) -> np.ndarray:

@@ -98,7 +98,7 @@ def _evidence(flight: FlightLog, detections, cfg: RegistrationConfig) -> Evidenc
             crack_seg=CrackSegmentation(
                 (m := cfg.measure).crack_seg_block_px,
                 m.crack_seg_k_sigma,
-                m.crack_seg_valley_px,
+                m.crack_seg_valley_fraction,
                 m.crack_seg_valley_share,
             ),
             spall_seg=(

@@ -60,8 +60,9 @@ def test_crack_pixels_keep_the_sharp_line_not_a_broad_stain():
     img = np.clip(img, 0, 255).astype(np.uint8)
     region = np.ones((h, w), bool)
     stain = band > 0.5
-    seg = CrackSegmentation(block_px=15, k_sigma=3.0, valley_px=5, valley_share=0.5)
-    without = crack_pixels(img, region, CrackSegmentation(15, 3.0, 5, 0.0))
+    seg = CrackSegmentation(block_px=15, k_sigma=3.0, valley_fraction=1 / 3, valley_share=0.5)
+    assert seg.valley_px == 5
+    without = crack_pixels(img, region, CrackSegmentation(15, 3.0, 1 / 3, 0.0))
     assert without[stain].mean() > 0.3  # the wide black-hat alone reads the stain as a crack ...
     mask = crack_pixels(img, region, seg)
     assert not mask[stain].any()  # ... the valley test does not
