@@ -113,8 +113,9 @@ class MeasureConfig(_Model):
     width_views: int = Field(5, ge=1)  # crack width from this many best views
     crack_width: CrackWidthConfig = Field(default_factory=CrackWidthConfig)
     crack_footprint_px: int = Field(4, ge=1)  # crack pixels this close to the region's projected cells
-    # black-hat size for crack pixels in crack windows (px; dark lines narrower than this are found):
-    # 15 px suits the demo's ~5 mm/px; at a finer GSD make it ~3x the widest crack in pixels
+    # black-hat size for crack pixels in crack windows (px; dark lines narrower than this are
+    # found): at least this, grown per view at a fine GSD so the valley element below spans
+    # `crack_seg_max_width_m` (15 and 5 px at 1 mm/px and coarser; 31 and 11 px at 0.5 mm/px)
     crack_seg_block_px: int = Field(15, ge=3)
     crack_seg_k_sigma: float = Field(3.0, gt=0.0)
     # a crack is a valley narrower than this share of the block: a black-hat that wide (5 px for
@@ -122,6 +123,7 @@ class MeasureConfig(_Model):
     # broad stains and weathering streaks are not cracks
     crack_seg_valley_fraction: float = Field(1 / 3, gt=0.0, lt=1.0)
     crack_seg_valley_share: float = Field(0.5, ge=0.0, le=1.0)
+    crack_seg_max_width_m: float = Field(0.005, gt=0.0)  # the widest crack the valley test keeps
     # spall pixels in spalling windows (evidence.spall_pixels): dark compact blobs; the region's
     # cells are cut to where views saw them (the windows' union is 2-3x a small spall)
     spall_seg: bool = True

@@ -35,7 +35,9 @@ class ImageEvidence:
 class EvidenceSource(Protocol):
     name: str
 
-    def evidence(self, t_ns: int, image: np.ndarray) -> ImageEvidence | None: ...
+    def evidence(
+        self, t_ns: int, image: np.ndarray, gsd_m_per_px: float | None = None
+    ) -> ImageEvidence | None: ...
 
 
 def blackhat(image: np.ndarray, size_px: int, blur_px: int) -> np.ndarray:
@@ -67,26 +69,35 @@ def dark_outliers(
 class CrackSegmentation:
     """Settings of `crack_pixels` (MeasureConfig.crack_seg_*)."""
 
-    block_px: int  # black-hat element: dark lines narrower than this are found
+    block_px: int  # black-hat element: dark lines narrower than this are found (the least)
     k_sigma: float  # threshold above the windows' median black-hat, in robust sigma
     valley_fraction: float  # a crack's dark valley is narrower than this share of the block ...
     valley_share: float  # ... so an element that narrow recovers at least this share of its darkening
+    max_width_m: float | None = None  # the widest crack kept; with a view's GSD it sets the sizes
 
-    @property
-    def valley_px(self) -> int:
-        """The narrow element (odd, >= 3 px): 5 px for the 15 px block."""
-        return max(3, int(2 * round(self.block_px * self.valley_fraction / 2) + 1))
+    def sizes(self, gsd_m_per_px: float | None = None) -> tuple[int, int]:
+        """(block, valley) element sizes in px, odd: the configured block and its valley share (15
+        and 5 px), grown at a fine GSD until the valley spans `max_width_m` (a 4 mm crack is 8 px
+        wide at 0.5 mm/px)."""
+        block = self.block_px
+        if self.max_width_m and gsd_m_per_px and np.isfinite(gsd_m_per_px) and gsd_m_per_px > 0:
+            block = max(block, int(np.ceil(self.max_width_m / gsd_m_per_px / self.valley_fraction)))
+        block = int(2 * (block // 2) + 1)
+        return block, max(3, int(2 * round(block * self.valley_fraction / 2) + 1))
 
 
-def crack_pixels(image: np.ndarray, region: np.ndarray, seg: CrackSegmentation) -> np.ndarray:
+def crack_pixels(
+    image: np.ndarray, region: np.ndarray, seg: CrackSegmentation, gsd_m_per_px: float | None = None
+) -> np.ndarray:
     """Thin dark lines inside `region` (bool): the black-hat above median + k robust sigma, as
-    elongated components whose darkening a narrow element (`seg.valley_px`) mostly recovers. A crack
-    is a sharp valley a few pixels wide; a weathering stain or streak is a broad shallow band, which
-    only the wide element sees (median share of the narrow element's black-hat below
-    `seg.valley_share`)."""
+    elongated components whose darkening a narrow element mostly recovers (`seg.sizes` at the
+    view's GSD). A crack is a sharp valley a few pixels wide; a weathering stain or streak is a
+    broad shallow band, which only the wide element sees (median share of the narrow element's
+    black-hat below `seg.valley_share`)."""
     if not region.any():
         return np.zeros_like(region)
-    bh = blackhat(image, seg.block_px, 3)
+    block_px, valley_px = seg.sizes(gsd_m_per_px)
+    bh = blackhat(image, block_px, 3)
     mask = above_robust(bh, region, seg.k_sigma)
     n, lab, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
     keep = np.zeros(n, bool)
@@ -97,7 +108,7 @@ def crack_pixels(image: np.ndarray, region: np.ndarray, seg: CrackSegmentation) 
             long_side >= 2.5 * np.sqrt(stats[1:, cv2.CC_STAT_AREA])
         )
     if keep.any():
-        share = blackhat(image, seg.valley_px, 3) / np.maximum(bh, 1.0)
+        share = blackhat(image, valley_px, 3) / np.maximum(bh, 1.0)
         cand = np.flatnonzero(keep)
         keep[cand] = np.asarray(ndimage.median(share, lab, index=cand)) >= seg.valley_share
     return keep[lab]
@@ -186,7 +197,11 @@ class DetectionEvidence:
                 )
         return None if best is None else self.frames[best]
 
-    def evidence(self, t_ns: int, image: np.ndarray) -> ImageEvidence | None:
+    def evidence(
+        self, t_ns: int, image: np.ndarray, gsd_m_per_px: float | None = None
+    ) -> ImageEvidence | None:
+        """The view's evidence; `gsd_m_per_px` (the surface's metres per pixel in it) sizes the crack
+        pixels' elements (`CrackSegmentation.sizes`)."""
         fr = self.frame(t_ns)
         if fr is None:
             return None
@@ -217,7 +232,7 @@ class DetectionEvidence:
                     spall_w.append(w.w)
         with np.errstate(invalid="ignore", divide="ignore"):
             probs = acc / n[..., None]
-        mask = crack_pixels(image, crack_region, self.crack_seg)
+        mask = crack_pixels(image, crack_region, self.crack_seg, gsd_m_per_px)
         spall = None
         if self.spall_seg is not None:
             spall = spall_pixels(image, spall_region, float(np.median(spall_w or [0])), *self.spall_seg)
@@ -248,7 +263,9 @@ class OracleEvidence:
             )
         self.log, self.camera = flight, camera
 
-    def evidence(self, t_ns: int, image: np.ndarray) -> ImageEvidence | None:
+    def evidence(
+        self, t_ns: int, image: np.ndarray, gsd_m_per_px: float | None = None
+    ) -> ImageEvidence | None:
         labels = self.log.read_labels(self.camera, t_ns)
         if labels is None:
             return None

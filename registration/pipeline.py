@@ -100,6 +100,7 @@ def _evidence(flight: FlightLog, detections, cfg: RegistrationConfig) -> Evidenc
                 m.crack_seg_k_sigma,
                 m.crack_seg_valley_fraction,
                 m.crack_seg_valley_share,
+                m.crack_seg_max_width_m,
             ),
             spall_seg=(
                 (m.spall_seg_block_windows, m.spall_seg_k_sigma, m.spall_seg_min_size_windows)
@@ -205,9 +206,10 @@ def _vote(
     task = bar.add_task("multi-view vote", total=len(frames))
     t0 = time.perf_counter()
     for index, t_ns, image, T_world_cam in frames.views():
-        ev = evidence.evidence(t_ns, image)
+        gsd = voter.view_gsd_m(T_world_cam)
+        ev = evidence.evidence(t_ns, image, gsd)
         if ev is not None:
-            voter.add_view(index, t_ns, T_world_cam, ev)
+            voter.add_view(index, t_ns, T_world_cam, ev, gsd)
         bar.advance(task)
     times.vote_s += time.perf_counter() - t0
     return voter
@@ -251,6 +253,7 @@ def _measure(
     regions = _on_structure(group_regions(surface, voter.votes, cfg.vote, cfg.regions), surface, mask, cfg)
     measurer = RegionMeasurer(surface, cfg.measure, frames.cam, cfg.fusion.voxel_m)
     pairs = dict(frames.pairs)
+    gsd = {r.index: r.gsd_m_per_px for r in voter.records}
     probs = voter.votes.mean()
     frac = voter.votes.crack_fraction()
 
@@ -261,7 +264,7 @@ def _measure(
         from flightlog import read_gray
 
         img = read_gray(pair.left)
-        ev = evidence.evidence(pair.t_ns, img)
+        ev = evidence.evidence(pair.t_ns, img, gsd.get(index))  # the crack pixels the vote saw
         return None if ev is None else (img, ev.crack_mask)
 
     defects = []

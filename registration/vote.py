@@ -32,6 +32,7 @@ class ViewRecord:
     range_m: np.ndarray  # (K,) mean distance along the ray
     boxes: np.ndarray  # (B, 4) defect windows of this view
     box_class: np.ndarray  # (B,)
+    gsd_m_per_px: float | None = None  # the surface's metres per pixel (median range / focal)
 
 
 @dataclass
@@ -139,7 +140,25 @@ class MultiViewVoter:
         self.votes = CellVotes(len(surface))
         self.records: list[ViewRecord] = []
 
-    def add_view(self, index: int, t_ns: int, T_world_cam: np.ndarray, ev: ImageEvidence) -> None:
+    def view_gsd_m(self, T_world_cam: np.ndarray, grid: int = 9) -> float | None:
+        """The surface's metres per pixel seen from a pose: the median range of a sparse grid of
+        rays over the focal length (None when no ray hits the map)."""
+        u, v = np.meshgrid(
+            np.linspace(0, self.cam.width - 1, grid), np.linspace(0, self.cam.height - 1, grid)
+        )
+        dirs = PixelRays.of(self.cam, np.stack([u.ravel(), v.ravel()], axis=1))
+        _, rng, _ = cast_pixels(self.surface, T_world_cam, dirs, self.cfg)
+        rng = rng[np.isfinite(rng)]
+        return float(np.median(rng)) / float(self.cam.intrinsics[0]) if len(rng) else None
+
+    def add_view(
+        self,
+        index: int,
+        t_ns: int,
+        T_world_cam: np.ndarray,
+        ev: ImageEvidence,
+        gsd_m_per_px: float | None = None,
+    ) -> None:
         n_cells = len(self.surface)
         vid, rng, w_ray = cast_pixels(self.surface, T_world_cam, self.rays.dirs, self.cfg)
         p = ev.probs[self.rays.v, self.rays.u]
@@ -157,6 +176,7 @@ class MultiViewVoter:
                 (rsum / hits).astype(np.float32),
                 ev.boxes,
                 ev.box_class,
+                gsd_m_per_px,
             )
         )
         votes = self.votes

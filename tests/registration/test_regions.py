@@ -61,7 +61,7 @@ def test_crack_pixels_keep_the_sharp_line_not_a_broad_stain():
     region = np.ones((h, w), bool)
     stain = band > 0.5
     seg = CrackSegmentation(block_px=15, k_sigma=3.0, valley_fraction=1 / 3, valley_share=0.5)
-    assert seg.valley_px == 5
+    assert seg.sizes() == (15, 5)
     without = crack_pixels(img, region, CrackSegmentation(15, 3.0, 1 / 3, 0.0))
     assert without[stain].mean() > 0.3  # the wide black-hat alone reads the stain as a crack ...
     mask = crack_pixels(img, region, seg)
@@ -69,6 +69,25 @@ def test_crack_pixels_keep_the_sharp_line_not_a_broad_stain():
     near = cv2.dilate(crack.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
     assert (mask & crack).sum() >= 0.8 * crack.sum()
     assert (mask & ~near).sum() <= 0.1 * crack.sum()
+
+
+def test_crack_pixel_sizes_follow_a_fine_gsd():
+    """At 0.5 mm/px a 4 mm crack is 8 px wide: the fixed 5 px valley would call it a stain."""
+    h, w = 300, 300
+    img = _concrete(h, w, 3)
+    yy, xx = np.mgrid[0:h, 0:w]
+    crack = (np.abs(xx - (90 + 10 * np.sin(yy / 40.0))) <= 4.0) & (yy > 20) & (yy < 280)
+    img[crack] -= 45.0
+    band = np.exp(-0.5 * ((xx - 220) / 9.0) ** 2) * ((yy > 40) & (yy < 260))  # a 2.5 cm stain
+    img *= 1.0 - 0.22 * band
+    img = np.clip(img, 0, 255).astype(np.uint8)
+    region = np.ones((h, w), bool)
+    seg = CrackSegmentation(15, 3.0, 1 / 3, 0.5, max_width_m=0.005)
+    assert seg.sizes(0.0055) == (15, 5) and seg.sizes(0.0005) == (31, 11)
+    fixed = crack_pixels(img, region, seg)  # no GSD: the 15 / 5 px elements
+    assert fixed[crack].mean() < 0.3
+    fine = crack_pixels(img, region, seg, gsd_m_per_px=0.0005)
+    assert fine[crack].mean() > 0.8 and not fine[band > 0.5].any()
 
 
 def _grid_surface(n: int, cell_m: float = 0.01) -> SurfaceMap:
