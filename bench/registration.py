@@ -45,7 +45,8 @@ _scans = importlib.util.module_from_spec(_spec)
 sys.modules["registration_scans"] = _scans  # dataclasses look their module up
 _spec.loader.exec_module(_scans)
 
-CONFIGS = ("gt", "stereo", "relief", "plain-vote")
+ORACLE_CONFIGS = ("gt", "stereo", "relief")  # the default: what the scans are measured with
+CONFIGS = (*ORACLE_CONFIGS, "plain-vote")
 
 
 def map_rms_m(result, world, T_true_world: np.ndarray | None) -> float:
@@ -250,7 +251,7 @@ def main() -> None:
     ap.add_argument("--traj", type=Path, help="its trajectory (VIO/SLAM, TUM)")
     ap.add_argument("--frame-step", type=int, default=1, help="use every n-th stereo pair (--log)")
     ap.add_argument("--detections", type=Path, help="the classifier's detections.jsonl for --log")
-    ap.add_argument("--configs", nargs="+", default=list(CONFIGS[:3]), choices=CONFIGS)
+    ap.add_argument("--configs", nargs="+", default=list(ORACLE_CONFIGS), choices=CONFIGS)
     ap.add_argument("--out", type=Path, default=Path("/tmp/bench_registration"))
     args = ap.parse_args()
     import cv2

@@ -40,6 +40,11 @@ class EvidenceSource(Protocol):
     ) -> ImageEvidence | None: ...
 
 
+def odd_px(size: float) -> int:
+    """The odd pixel count nearest `size` (structuring elements are centred)."""
+    return int(2 * round(size / 2) + 1)
+
+
 def blackhat(image: np.ndarray, size_px: int, blur_px: int) -> np.ndarray:
     """Morphological black-hat (closing minus image) with an ellipse `size_px` wide, after a
     `blur_px` Gaussian: how much darker a pixel is than the surface around it, for dark structures
@@ -83,7 +88,7 @@ class CrackSegmentation:
         if self.max_width_m and gsd_m_per_px and np.isfinite(gsd_m_per_px) and gsd_m_per_px > 0:
             block = max(block, int(np.ceil(self.max_width_m / gsd_m_per_px / self.valley_fraction)))
         block = int(2 * (block // 2) + 1)
-        return block, max(3, int(2 * round(block * self.valley_fraction / 2) + 1))
+        return block, max(3, odd_px(block * self.valley_fraction))
 
 
 def crack_pixels(
@@ -132,7 +137,7 @@ def spall_pixels(
     A spall's cavity reads dark: its broken faces are rough and self-shadowed."""
     if not region.any():
         return np.zeros_like(region)
-    block = int(2 * round(block_windows * window_px / 2) + 1)
+    block = odd_px(block_windows * window_px)
     mask = dark_outliers(image, region, block, 5, k_sigma).astype(np.uint8)
     mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
     n, lab, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)

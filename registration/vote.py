@@ -45,7 +45,7 @@ class CellVotes:
     weight: np.ndarray = field(init=False)
     views: np.ndarray = field(init=False)
     crack_sum: np.ndarray = field(init=False)
-    crack_weight: np.ndarray = field(init=False)
+    crack_extra_weight: np.ndarray = field(init=False)
     spall_sum: np.ndarray = field(init=False)
     spall_weight: np.ndarray = field(init=False)
     spall_seen: np.ndarray = field(init=False)
@@ -55,7 +55,8 @@ class CellVotes:
         self.weight = np.zeros(self.n_cells)  # summed weights of the views that classified the cell
         self.views = np.zeros(self.n_cells, np.int32)  # views that classified the cell
         self.crack_sum = np.zeros(self.n_cells)  # summed weights of the views with crack pixels on it
-        self.crack_weight = np.zeros(self.n_cells)  # ... of the views that classified it or had them
+        # ... of views that had crack pixels on it but did not classify it (between the grid's rays)
+        self.crack_extra_weight = np.zeros(self.n_cells)
         self.spall_sum = np.zeros(self.n_cells)  # per view: weight x share of the rays on a cavity
         self.spall_weight = np.zeros(self.n_cells)
         self.spall_seen = np.zeros(self.n_cells, np.int32)  # views that looked for a cavity on the cell
@@ -68,7 +69,8 @@ class CellVotes:
     def crack_fraction(self) -> np.ndarray:
         """(N,) weighted share of the views that looked at a cell (classified it, or cast crack pixels
         on it between the classifying rays) that had crack pixels on it."""
-        return np.where(self.crack_weight > 0, self.crack_sum / np.maximum(self.crack_weight, 1e-12), 0.0)
+        looked = self.weight + self.crack_extra_weight
+        return np.where(looked > 0, self.crack_sum / np.maximum(looked, 1e-12), 0.0)
 
     def spall_fraction(self) -> np.ndarray:
         """(N,) weighted mean over the views that looked for a cavity on a cell of the share of its
@@ -124,11 +126,13 @@ def cast_pixels(surface: SurfaceMap, T_world_cam: np.ndarray, dirs_cam: np.ndarr
     return vid, np.where(ok, hit["t_hit"], np.inf), np.where(ok, weight, 0.0)
 
 
-def _per_cell(vid: np.ndarray, values: np.ndarray, n_cells: int) -> tuple[np.ndarray, np.ndarray]:
-    """(cells, mean of `values` over each cell's rays) for the rays with vid >= 0."""
+def _per_cell(vid: np.ndarray, *values: np.ndarray, n_cells: int):
+    """(cells hit, rays per cell, and per value array the mean over each cell's rays) of rays
+    with vertex ids `vid` (all >= 0)."""
     cnt = np.bincount(vid, minlength=n_cells)
     cells = np.nonzero(cnt)[0]
-    return cells, np.bincount(vid, weights=values, minlength=n_cells)[cells] / cnt[cells]
+    means = [np.bincount(vid, weights=x, minlength=n_cells)[cells] / cnt[cells] for x in values]
+    return cells, cnt[cells], *means
 
 
 class MultiViewVoter:
@@ -137,17 +141,16 @@ class MultiViewVoter:
     def __init__(self, surface: SurfaceMap, cam: CameraCalibration, cfg: VoteConfig):
         self.surface, self.cam, self.cfg = surface, cam, cfg
         self.rays = PixelRays(cam, cfg.pixel_step)
+        # a sparse 9 x 9 grid of rays over the image for a view's GSD
+        u, v = np.meshgrid(np.linspace(0, cam.width - 1, 9), np.linspace(0, cam.height - 1, 9))
+        self._gsd_dirs = PixelRays.of(cam, np.stack([u.ravel(), v.ravel()], axis=1))
         self.votes = CellVotes(len(surface))
         self.records: list[ViewRecord] = []
 
-    def view_gsd_m(self, T_world_cam: np.ndarray, grid: int = 9) -> float | None:
+    def view_gsd_m(self, T_world_cam: np.ndarray) -> float | None:
         """The surface's metres per pixel seen from a pose: the median range of a sparse grid of
         rays over the focal length (None when no ray hits the map)."""
-        u, v = np.meshgrid(
-            np.linspace(0, self.cam.width - 1, grid), np.linspace(0, self.cam.height - 1, grid)
-        )
-        dirs = PixelRays.of(self.cam, np.stack([u.ravel(), v.ravel()], axis=1))
-        _, rng, _ = cast_pixels(self.surface, T_world_cam, dirs, self.cfg)
+        _, rng, _ = cast_pixels(self.surface, T_world_cam, self._gsd_dirs, self.cfg)
         rng = rng[np.isfinite(rng)]
         return float(np.median(rng)) / float(self.cam.intrinsics[0]) if len(rng) else None
 
@@ -164,8 +167,7 @@ class MultiViewVoter:
         p = ev.probs[self.rays.v, self.rays.u]
         classified = (vid >= 0) & np.all(np.isfinite(p), axis=1)
         hit = vid >= 0
-        cells, hits = np.unique(vid[hit], return_counts=True)
-        rsum = np.bincount(vid[hit], weights=rng[hit], minlength=n_cells)[cells]
+        cells, hits, range_m = _per_cell(vid[hit], rng[hit], n_cells=n_cells)
         self.records.append(
             ViewRecord(
                 index,
@@ -173,28 +175,26 @@ class MultiViewVoter:
                 T_world_cam,
                 cells.astype(np.int32),
                 hits.astype(np.int32),
-                (rsum / hits).astype(np.float32),
+                range_m.astype(np.float32),
                 ev.boxes,
                 ev.box_class,
                 gsd_m_per_px,
             )
         )
         votes = self.votes
-        w_view = np.zeros(n_cells)  # this view's weight on each cell it classified
+        w_view = np.zeros(n_cells)  # this view's weight on the cells it classified (0: not classified)
         if classified.any():
-            v = vid[classified]
-            seen, w = _per_cell(v, w_ray[classified], n_cells)
-            for c in range(p.shape[1]):
-                _, pc = _per_cell(v, p[classified, c], n_cells)
-                votes.prob_sum[seen, c] += w * pc
+            seen, _, w, *pc = _per_cell(vid[classified], w_ray[classified], *p[classified].T, n_cells=n_cells)
+            votes.prob_sum[seen] += w[:, None] * np.stack(pc, axis=1)
             votes.weight[seen] += w
             votes.views[seen] += 1
             w_view[seen] = w
         if ev.spall_mask is not None:  # on the ray grid, whose rays were cast above
             use = hit if ev.spall_searched is None else hit & ev.spall_searched[self.rays.v, self.rays.u]
             if use.any():
-                looked, w = _per_cell(vid[use], w_ray[use], n_cells)
-                _, on = _per_cell(vid[use], ev.spall_mask[self.rays.v, self.rays.u][use], n_cells)
+                looked, _, w, on = _per_cell(
+                    vid[use], w_ray[use], ev.spall_mask[self.rays.v, self.rays.u][use], n_cells=n_cells
+                )
                 votes.spall_sum[looked] += w * on
                 votes.spall_weight[looked] += w
                 votes.spall_seen[looked] += 1
@@ -203,9 +203,9 @@ class MultiViewVoter:
             d = PixelRays.of(self.cam, np.stack([xx, yy], axis=1).astype(np.float64))
             cv, _, cw = cast_pixels(self.surface, T_world_cam, d, self.cfg)
             if (cv >= 0).any():
-                on, w = _per_cell(cv[cv >= 0], cw[cv >= 0], n_cells)
-                # cells between the classifying grid's rays count as looked at too (fraction <= 1)
+                on, _, w = _per_cell(cv[cv >= 0], cw[cv >= 0], n_cells=n_cells)
+                # a cell between the classifying grid's rays counts as looked at too, with the crack
+                # rays' weight (so the fraction stays <= 1)
                 extra = w_view[on] == 0
                 votes.crack_sum[on] += np.where(extra, w, w_view[on])
-                votes.crack_weight[on[extra]] += w[extra]
-        votes.crack_weight += w_view
+                votes.crack_extra_weight[on[extra]] += w[extra]

@@ -112,7 +112,6 @@ def test_regions_are_cut_to_fine_cells_and_need_votes_pixels_and_a_mean_vote():
     views = 6
     votes.views[:] = views  # views of weight 1 each
     votes.weight[:] = views
-    votes.crack_weight[:] = views
     votes.prob_sum[:, 0] = views  # plain concrete everywhere ...
     decided_spall = _block(n, 5, 5, 25)  # ... but the windows' union around a spall,
     cavity = _block(n, 13, 13, 9)  # whose cavity the views segmented (5 of 6 saw each cell)
