@@ -2,12 +2,15 @@
 
 Matching rule:
 - A true defect is *in scope* when it is measurable at the flown GSD (spall extent >= 5 cm, crack
-  max width >= 1 mm) and *in view*: one of its points (spall centroid, crack polyline vertices) lies
-  within `view_tol_m` (plus a spall's depth: its centroid is on the original surface, the map there
-  is the cavity's floor) of a map cell classified in at least `min_views` views.
+  max width >= 1 mm) and *in view*: a spall's centroid lies within `view_tol_m` (plus its depth: the
+  centroid is on the original surface, the map there is the cavity's floor) of a map cell
+  classified in at least `min_views` views; for a crack, at least `min_crack_in_view_m` of its
+  polylines (the shortest crack registration reports) lies within `view_tol_m` of such cells.
 - A region *matches* a true defect of the same class when at least half of its cells lie near the
   defect: for a spall within `extent/2 + near_m` of its centroid and `near_m` of its surface plane,
   for a crack within `near_m` of its polylines. A defect is found when a region matches it.
+  `near_m` is the issue's position target (5 cm): a region placed within it is that defect (its
+  position error is reported), one placed farther is a false region and the defect a miss.
 - A region that matches no true defect (in scope or not) is a false region.
 - Errors are taken from the largest region matched to each found defect: position (spall centroid
   distance; crack centroid to polyline), relative area, max depth, volume, crack length (signed
@@ -40,8 +43,9 @@ class EvaluationConfig:
     min_spall_extent_m: float = 0.05
     min_crack_width_m: float = 0.001
     view_tol_m: float = 0.03
-    near_m: float = 0.03
+    near_m: float = 0.05  # the position target (module docstring)
     min_views: int = 2
+    min_crack_in_view_m: float = 0.05  # RegionConfig.min_crack_length_m: shorter ones are not reported
 
 
 @dataclass
@@ -102,6 +106,27 @@ def _points(d: DefectTruth) -> np.ndarray:
     if d.kind == "crack" and d.polylines_world:
         return np.concatenate([np.asarray(p, float).reshape(-1, 3) for p in d.polylines_world])
     return np.asarray(d.centroid_world, float).reshape(1, 3)
+
+
+def seen_length_m(d: DefectTruth, seen_tree: cKDTree, tol_m: float) -> float:
+    """Length of a crack's polylines whose segments have both ends within tol_m of a seen cell."""
+    total = 0.0
+    for line in d.polylines_world:
+        p = np.asarray(line, float).reshape(-1, 3)
+        near = seen_tree.query(p)[0] <= tol_m
+        total += float(np.linalg.norm(np.diff(p, axis=0), axis=1)[near[:-1] & near[1:]].sum())
+    return total
+
+
+def in_view(d: DefectTruth, seen_tree: cKDTree | None, cfg: EvaluationConfig) -> bool:
+    """Whether a true defect lies on the map where enough views classified it (module docstring)."""
+    if seen_tree is None:
+        return False
+    if d.kind == "crack" and d.polylines_world:
+        return seen_length_m(d, seen_tree, cfg.view_tol_m) >= cfg.min_crack_in_view_m
+    # a spall's centroid is on the original surface; the map there is the cavity's floor
+    tol = cfg.view_tol_m + ((d.max_depth_m or 0.0) if d.kind == "spalling" else 0.0)
+    return bool(np.any(seen_tree.query(_points(d))[0] <= tol))
 
 
 def _near_fraction(cells_xyz: np.ndarray, d: DefectTruth, near_m: float) -> float:
@@ -167,10 +192,7 @@ def evaluate(
             if d.kind == "spalling"
             else ((d.max_width_m or 0.0) >= cfg.min_crack_width_m)
         )
-        # a spall's centroid is on the original surface; the map there is the cavity's floor
-        tol = cfg.view_tol_m + ((d.max_depth_m or 0.0) if d.kind == "spalling" else 0.0)
-        in_view = seen_tree is not None and bool(np.any(seen_tree.query(_points(d))[0] <= tol))
-        m = Match(d.id, d.kind, measurable and in_view, d.id in region_hits)
+        m = Match(d.id, d.kind, measurable and in_view(d, seen_tree, cfg), d.id in region_hits)
         if m.found:
             reg = max(region_hits[d.id], key=lambda t: t[0])[1]
             m.region_id = reg.id
