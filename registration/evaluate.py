@@ -35,6 +35,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from flightlog import DefectsTruth, DefectTruth, Trajectory
+from registration.config import RegionConfig
 from registration.pipeline import RegistrationResult
 
 
@@ -45,7 +46,8 @@ class EvaluationConfig:
     view_tol_m: float = 0.03
     near_m: float = 0.05  # the position target (module docstring)
     min_views: int = 2
-    min_crack_in_view_m: float = 0.05  # RegionConfig.min_crack_length_m: shorter ones are not reported
+    # the shortest crack registration reports (RegionConfig's default)
+    min_crack_in_view_m: float = RegionConfig.model_fields["min_crack_length_m"].default
 
 
 @dataclass
