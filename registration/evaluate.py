@@ -2,10 +2,14 @@
 
 Matching rule:
 - A true defect is *in scope* when it is measurable at the flown GSD (spall extent >= 5 cm, crack
-  max width >= 1 mm) and *in view*: a spall's centroid lies within `view_tol_m` (plus its depth: the
-  centroid is on the original surface, the map there is the cavity's floor) of a map cell
-  classified in at least `min_views` views; for a crack, at least `min_crack_in_view_m` of its
-  polylines (the shortest crack registration reports) lies within `view_tol_m` of such cells.
+  max width >= 1 mm) and *in view at the planned GSD*: a spall's centroid lies within `view_tol_m`
+  (plus its depth: the centroid is on the original surface, the map there is the cavity's floor)
+  of a *seen* map cell; for a crack, at least `min_crack_in_view_m` of its polylines (the shortest
+  crack registration reports) lies within `view_tol_m` of seen cells. A cell is seen when at least
+  `min_views` views classified it and at least `min_views` views hit it at a GSD (range / focal
+  length) no coarser than `max_gsd_factor` x the planned GSD (the mission plan's standoff / the
+  focal length); a log without a plan has no GSD limit. Defects in view only beyond that GSD (seen
+  from afar, at the coverage's edge) are counted apart (`beyond_planned_gsd` in the summary).
 - A region *matches* a true defect of the same class when at least half of its cells lie near the
   defect: for a spall within `extent/2 + near_m` of its centroid and `near_m` of its surface plane,
   for a crack within `near_m` of its polylines. A defect is found when a region matches it.
@@ -30,6 +34,7 @@ Two frames (`Evaluation.summary["frames"]` says which is which):
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -37,6 +42,7 @@ from scipy.spatial import cKDTree
 from flightlog import DefectsTruth, DefectTruth, Trajectory
 from registration.config import RegionConfig
 from registration.pipeline import RegistrationResult
+from registration.vote import ViewRecord
 
 
 @dataclass
@@ -48,6 +54,9 @@ class EvaluationConfig:
     min_views: int = 2
     # the shortest crack registration reports (RegionConfig's default)
     min_crack_in_view_m: float = RegionConfig.model_fields["min_crack_length_m"].default
+    # seen cells need views no coarser than this x the planned GSD (None: any GSD); the planner
+    # flies at its standoff and accepts views to 1/standoff_fraction (1.18) x it on the optical axis
+    max_gsd_factor: float | None = 1.5
 
 
 @dataclass
@@ -57,6 +66,7 @@ class Match:
     in_scope: bool
     found: bool
     region_id: str | None = None
+    in_view_any_gsd: bool = False  # in view when views at any GSD count (`in_scope` needs the planned one)
     position_error_m: float | None = None  # map-relative (or world, when there is no ground truth)
     world_position_error_m: float | None = None  # absolute, in the world frame
     area_rel_error: float | None = None
@@ -78,6 +88,8 @@ class Evaluation:
     world_frame: str = "world"  # the registration's world: telemetry, trajectory or vio
     depth_steps_true: list[str] = field(default_factory=list)  # geometric findings on a true defect
     depth_steps_false: list[str] = field(default_factory=list)  # ... and the others
+    planned_gsd_m: float | None = None  # the plan's GSD in the registered camera (m/px)
+    max_gsd_m: float | None = None  # the coarsest GSD a seen cell's views may have
 
 
 def map_alignment(traj_world: Trajectory, groundtruth: Trajectory) -> np.ndarray | None:
@@ -131,6 +143,36 @@ def in_view(d: DefectTruth, seen_tree: cKDTree | None, cfg: EvaluationConfig) ->
     return bool(np.any(seen_tree.query(_points(d))[0] <= tol))
 
 
+def plan_standoff_m(path: Path | None) -> float | None:
+    """The standoff (m) a bridgescan mission plan was planned for (None without one in the file;
+    a malformed file raises PlanFileError naming it)."""
+    if path is None:
+        return None
+    from flight.mission.qgc_plan import read_plan
+
+    standoff = (read_plan(path).extra.get("summary") or {}).get("standoff_m")
+    return float(standoff) if standoff else None
+
+
+def planned_gsd_m(result: RegistrationResult) -> float | None:
+    """The GSD the mission was planned for in the registered camera: the plan's standoff over the
+    views' focal length (m/px); None without a log, a plan with a standoff, or a focal length."""
+    if result.log_root is None or result.focal_px is None:
+        return None
+    from flightlog import FlightLog
+
+    standoff = plan_standoff_m(FlightLog.open(result.log_root).mission_plan_path)
+    return standoff / result.focal_px if standoff else None
+
+
+def views_within_gsd(views: list[ViewRecord], n_cells: int, focal_px: float, max_gsd_m: float) -> np.ndarray:
+    """(N,) per cell, the views that hit it at a GSD (range / focal) no coarser than `max_gsd_m`."""
+    count = np.zeros(n_cells, np.int64)
+    for r in views:
+        np.add.at(count, r.cells[r.range_m / focal_px <= max_gsd_m], 1)
+    return count
+
+
 def _near_fraction(cells_xyz: np.ndarray, d: DefectTruth, near_m: float) -> float:
     if d.kind == "crack":
         dist, _ = cKDTree(_points(d)).query(cells_xyz)
@@ -175,8 +217,15 @@ def evaluate(
     world_source = result.alignment.source if result.alignment is not None else "trajectory"
     absolute_ok = world_source != "vio"
     verts = _moved(M, s.vertices_world)
-    seen = result.votes.views >= cfg.min_views
+    classified = result.votes.views >= cfg.min_views
+    planned = planned_gsd_m(result)
+    max_gsd = planned * cfg.max_gsd_factor if planned is not None and cfg.max_gsd_factor else None
+    seen = classified
+    if max_gsd is not None:
+        near_views = views_within_gsd(result.views, len(s), result.focal_px, max_gsd)
+        seen = classified & (near_views >= cfg.min_views)
     seen_tree = cKDTree(verts[seen]) if seen.any() else None
+    any_gsd_tree = cKDTree(verts[classified]) if classified.any() else None
     region_hits: dict[str, list[tuple[float, object]]] = {}
     matched_regions: set[str] = set()
     for reg in result.defects:
@@ -195,6 +244,7 @@ def evaluate(
             else ((d.max_width_m or 0.0) >= cfg.min_crack_width_m)
         )
         m = Match(d.id, d.kind, measurable and in_view(d, seen_tree, cfg), d.id in region_hits)
+        m.in_view_any_gsd = measurable and in_view(d, any_gsd_tree, cfg)
         if m.found:
             reg = max(region_hits[d.id], key=lambda t: t[0])[1]
             m.region_id = reg.id
@@ -219,6 +269,7 @@ def evaluate(
         matches.append(m)
     false = [r.id for r in result.defects if r.id not in matched_regions]
     ev = Evaluation(matches, false, s.area_m2, frame=frame, T_true_world=T, world_frame=world_source)
+    ev.planned_gsd_m, ev.max_gsd_m = planned, max_gsd
     ev.depth_steps_true, ev.depth_steps_false = _depth_steps(result, truth, M, cfg)
     ev.summary = summarize(ev)
     return ev
@@ -260,6 +311,12 @@ def summarize(ev: Evaluation) -> dict:
             ),
             "matching": ev.frame,
         },
+        "scope": {
+            "rule": "in view at the planned GSD: a reportable part on cells classified in enough views"
+            " and seen by enough views no coarser than max_gsd_m",
+            "planned_gsd_m": ev.planned_gsd_m,
+            "max_gsd_m": ev.max_gsd_m,
+        },
         "surface_area_m2": ev.surface_area_m2,
         "false_regions": len(ev.false_regions),
         "false_per_10m2": 10.0 * len(ev.false_regions) / max(ev.surface_area_m2, 1e-9),
@@ -272,10 +329,14 @@ def summarize(ev: Evaluation) -> dict:
     for kind in ("spalling", "crack"):
         scope = [m for m in ev.matches if m.kind == kind and m.in_scope]
         found = [m for m in scope if m.found]
+        beyond = [m for m in ev.matches if m.kind == kind and m.in_view_any_gsd and not m.in_scope]
         k = {
             "in_scope": len(scope),
             "found": len(found),
             "recall": len(found) / len(scope) if scope else None,
+            # in view only beyond the planned GSD (not in scope), and how many of them were found
+            "beyond_planned_gsd": len(beyond),
+            "beyond_planned_gsd_found": sum(m.found for m in beyond),
             "position_error_m_median": _stat([m.position_error_m for m in found], np.median),
             "position_error_m_max": _stat([m.position_error_m for m in found], np.max),
             "world_position_error_m_median": _stat([m.world_position_error_m for m in found], np.median),

@@ -62,6 +62,7 @@ class RegistrationResult:
     trajectory_world: Trajectory | None = None  # the trajectory the map was built with (world frame)
     depth_steps: list[DepthStepFinding] = field(default_factory=list)  # geometric findings
     edge_cells: EdgeCells | None = None
+    focal_px: float | None = None  # the views' camera focal length (px): a view's GSD at a cell is range / it
 
     def cell_probability(self) -> np.ndarray:
         """(N,) voted probability of each cell's decided class (0 where undecided)."""
@@ -166,6 +167,7 @@ def register(
         traj_world,
         found_steps,
         edge_cells,
+        float(frames.cam.intrinsics[0]),
     )
 
 

@@ -50,11 +50,17 @@ def results_table(evaluation: Path, registration: Path) -> Table | None:
             s = defects.get(kind) or {}
             if s.get("in_scope"):
                 table.add_row(
-                    f"{kind} found / in view", f"{s['found']} / {s['in_scope']} ({_pct(s['recall'])})"
+                    f"{kind} found / in view at the planned GSD",
+                    f"{s['found']} / {s['in_scope']} ({_pct(s['recall'])})",
                 )
                 map_m, world_m = s.get("position_error_m_median"), s.get("world_position_error_m_median")
                 label = f"{kind} position error, map / world (median)"
                 table.add_row(label, f"{_mm(map_m)} / {_mm(world_m)}")
+            if s.get("beyond_planned_gsd"):
+                table.add_row(
+                    f"{kind} seen only beyond the planned GSD: found / seen",
+                    f"{s['beyond_planned_gsd_found']} / {s['beyond_planned_gsd']}",
+                )
         s = defects.get("spalling") or {}
         for key, label in (
             ("area_rel_error_median", "spall area error"),
