@@ -9,7 +9,8 @@ Per world seed, two face scans are rendered where that world has measurable spal
 (bench/registration_scans.py, with the autopilot's telemetry), and the ground truth is moved into a
 VIO-like frame (seeded yaw and offset) so the world alignment is exercised. Each configuration runs
 on the same logs: ground-truth depth (`gt`, the baseline of the same run), stereo with measurements
-from the fused mesh (`stereo`), and stereo with spall relief from the per-view depth (`relief`).
+from the fused mesh (`stereo`), and stereo with spall relief from plane sweeps of view pairs
+(`relief`, the default) or from each view's stereo depth (`relief-stereo`).
 Printed: recall, false regions and false geometric findings per 10 m^2, position error in the
 map-relative frame (SE(3) to the ground truth) and in the world frame (through the telemetry),
 area / max depth / volume errors (median of magnitudes, and signed median), crack length and width
@@ -45,7 +46,9 @@ _scans = importlib.util.module_from_spec(_spec)
 sys.modules["registration_scans"] = _scans  # dataclasses look their module up
 _spec.loader.exec_module(_scans)
 
-ORACLE_CONFIGS = ("gt", "stereo", "relief")  # the default: what the scans are measured with
+# the default: what the scans are measured with ("relief": the shipped plane-sweep relief;
+# "relief-stereo": the same from each view's stereo depth, the previous default)
+ORACLE_CONFIGS = ("gt", "stereo", "relief", "relief-stereo")
 CONFIGS = (*ORACLE_CONFIGS, "plain-vote")
 
 
@@ -67,7 +70,9 @@ def config(name: str, frame_step: int = 1):
     cfg = RegistrationConfig()
     cfg.depth.frame_step = frame_step
     cfg.depth.source = "groundtruth" if name == "gt" else "stereo"
-    cfg.relief.enabled = name in ("relief", "plain-vote")
+    cfg.relief.enabled = name in ("relief", "relief-stereo", "plain-vote")
+    if name == "relief-stereo":
+        cfg.relief.source = "stereo"
     if name == "plain-vote":
         cfg.vote.incidence_weight_exp = 0.0
         cfg.measure.crack_seg_valley_share = 0.0
@@ -219,7 +224,11 @@ def run_seeds(seeds: list[int], out: Path, configs: tuple[str, ...]) -> list[dic
             vio = vio_frame_log(log_dir, seed)
             truth = FlightLog.open(log_dir).defects_truth()
             for name in configs:
-                result = register(log_dir, vio, "oracle", config(name), progress=True)
+                try:
+                    result = register(log_dir, vio, "oracle", config(name), progress=True)
+                except ValueError as exc:  # a scan that gives nothing to measure: say so, go on
+                    print(f"seed{seed} {kind} {name}: not registered: {exc}")
+                    continue
                 rows.append(row(f"seed{seed} {kind}", name, result, evaluate(result, truth), world))
     return rows
 

@@ -132,6 +132,25 @@ class MeasureConfig(_Model):
     spall_seg_min_size_windows: float = Field(0.16, ge=0.0)  # 4 cm at 0.25 m windows; tie holes 2.5 cm
 
 
+class SweepConfig(_Model):
+    """Plane sweep between two views of the flight (registration/sweep.py) for the spall relief."""
+
+    patch_m: float = Field(0.03, gt=0.0)  # the correlation patch on the plane
+    step_m: float = Field(0.002, gt=0.0)  # height step of the sweep
+    depth_range_m: float = Field(0.12, gt=0.0)  # swept below the plane (the relief's max_height_m) ...
+    height_range_m: float = Field(0.03, gt=0.0)  # ... and above it
+    min_score: float = Field(0.6, ge=-1.0, le=1.0)  # cells whose best correlation is lower: unknown
+    pairs: int = Field(8, ge=1)  # view pairs per region
+    min_baseline_m: float = Field(0.2, gt=0.0)
+    max_baseline_m: float = Field(0.6, gt=0.0)
+    # where the stereo layers give no extent: the correlation patch blurs a cavity's wall into a
+    # slope, so the sweep's edge is taken where the depth reaches this share of the depression's
+    edge_fraction: float = Field(0.5, ge=0.0, lt=1.0)
+    # box filter of the depth raster (the relief's smooth_px for these layers): correlation
+    # heights are noisier than stereo's, and a spall's max depth is a high percentile of them
+    smooth_px: int = Field(5, ge=1)
+
+
 class ReliefConfig(_Model):
     """Spall depth from the per-view depth maps (registration/relief.py): each view's points on a
     raster in the region's plane, levelled on that view's own ring, the median across views."""
@@ -140,6 +159,12 @@ class ReliefConfig(_Model):
     # give area errors of 1-6% against 11% from the fused mesh; for those ~20 mm deep neither is
     # usable (-20..-90%), the mesh a little less wrong. Off: area, depth and volume from the mesh.
     enabled: bool = True
+    # 'stereo': each view's left-right depth gives a layer of heights; 'sweep': the extent from
+    # those layers (or the segmented cells), depth and volume from plane sweeps of view pairs
+    # 0.2-0.6 m apart (several times the stereo baseline; registration/sweep.py). With the
+    # 'groundtruth' depth source, always that depth.
+    source: Literal["sweep", "stereo"] = "sweep"
+    sweep: SweepConfig = Field(default_factory=SweepConfig)
     views: int = Field(16, ge=1)  # best views of each region used (most rays on it first)
     min_views: int = Field(3, ge=1)
     min_views_per_cell: int = Field(2, ge=1)

@@ -17,6 +17,7 @@ import numpy as np
 from flightlog import FlightLog, LogError, Trajectory, read_gray
 from registration.config import DepthConfig
 from registration.stereo import StereoConfig, StereoDepthEstimator, StereoRectifier
+from registration.sweep import SweepView
 
 log = logging.getLogger(__name__)
 
@@ -112,6 +113,7 @@ class FrameSource:
             log.warning("%d frames lie outside the trajectory and are skipped", len(self.skipped))
         if not self.pairs:
             raise LogError(flight.root, "no stereo frame lies within the trajectory's time span")
+        self._by_index = dict(self.pairs)
 
     @property
     def K_rect(self) -> np.ndarray:
@@ -135,6 +137,19 @@ class FrameSource:
                 self.log.issues.add("unreadable_image", exc.path, str(exc), pair.t_ns)
                 continue
             yield index, pair.t_ns, left, self.poses.T_world_cam(pair.t_ns)
+
+    def sweep_view(self, index: int) -> SweepView | None:
+        """Frame `index`'s left image (float32) and pose, or None (with an issue in the log) if its
+        image is unusable or the frame is not one of these."""
+        pair = self._by_index.get(index)
+        if pair is None:
+            return None
+        try:
+            left = read_gray(pair.left)
+        except LogError as exc:
+            self.log.issues.add("unreadable_image", exc.path, str(exc), pair.t_ns)
+            return None
+        return SweepView(left.astype(np.float32), self.poses.T_world_cam(pair.t_ns))
 
     def read(self, index: int, pair) -> FrameDepth | None:
         """Depth and poses of one pair; None (with an issue in the log) if an image is unusable."""

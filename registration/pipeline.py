@@ -6,6 +6,7 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +22,7 @@ from registration.georef import GeoAnchor, anchor_of
 from registration.measure import DefectMeasurement, RegionMeasurer, max_extent
 from registration.regions import group_regions
 from registration.relief import measure_reliefs, plane_of
+from registration.sweep import sweep_reliefs
 from registration.vote import CellVotes, MultiViewVoter, ViewRecord
 
 log = logging.getLogger(__name__)
@@ -301,7 +303,8 @@ def _relief(
     times,
     bar,
 ) -> None:
-    """Spall area, depth and volume from the per-view depth maps instead of the fused mesh."""
+    """Spall area, depth and volume from layers of heights on a fine raster (plane sweeps of view
+    pairs, or each view's stereo depth) instead of the fused mesh."""
     t0 = time.perf_counter()
     spalls = [d for d in defects if d.kind == "spalling" and d.best_views]
     if not spalls:
@@ -310,12 +313,12 @@ def _relief(
     for d in spalls:
         plane = plane_of(d.normal_world, d.centroid_world)
         regions.append((d.id, plane, plane.to_2d(surface.vertices_world[d.cells]), d.best_views))
+    pixels = {d.id for d in spalls if d.extent_source == "pixels"}
     points = ViewPoints(
         frames, cfg.relief.stereo, cfg.relief.depth_error_model, cfg.relief.depth_error_scalars
     )
     n_views = len({v for d in spalls for v in d.best_views[: cfg.relief.views]})
     task = bar.add_task("spall relief from the views", total=n_views)
-    pixels = {d.id for d in spalls if d.extent_source == "pixels"}
     got = measure_reliefs(
         regions,
         points,
@@ -325,6 +328,20 @@ def _relief(
         segmented=pixels,
         segment_iou=cfg.measure.segment_iou,
     )
+    # ground-truth depth (simulated logs) isolates registration from depth errors: its layers only
+    if cfg.relief.source == "sweep" and cfg.depth.source != "groundtruth":
+        sweep_task = bar.add_task("spall depth by plane sweep", total=len(regions))
+        got = sweep_reliefs(
+            regions,
+            lru_cache(maxsize=4 * cfg.relief.views)(frames.sweep_view),
+            frames.cam,
+            cfg.relief,
+            cfg.fusion.voxel_m,
+            lambda: bar.advance(sweep_task),
+            segmented=pixels,
+            segment_iou=cfg.measure.segment_iou,
+            extents=got,
+        )
     for d in spalls:
         r = got.get(d.id)
         if r is None:

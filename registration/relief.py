@@ -1,20 +1,22 @@
-"""The relief of a defect region from the per-view depth maps: height relative to the surrounding
-surface on a fine raster in the region's plane, the median over many views.
+"""The relief of a defect region from layers of heights: height relative to the surrounding
+surface on a fine raster in the region's plane, the median over many layers.
 
 The fused TSDF mesh averages every view into 1 cm voxels within its truncation band, which flattens
-depressions of a few millimetres; here each view's depth points are kept apart. For each view:
-its points near the region go onto the raster of the region's plane (`PlaneFrame`, from the mesh),
-a plane is fitted to that view's own points on the ring around the region (which removes the
-view's pose and depth-scale error relative to the others), and the heights above it are averaged
-per raster cell. Across views each cell takes the median. The spall's extent is the part of the
-raster that lies deeper than a floor below that plane, connected to the region; its area, depth
-and volume follow.
+depressions of a few millimetres; here each layer is kept apart. A layer is one view's stereo depth
+points, or the heights of a plane sweep between two views of the flight (registration/sweep.py,
+the default: several times the stereo baseline). Each layer's points go onto the raster of the
+region's plane (`PlaneFrame`, from the mesh), a plane is fitted to that layer's own points on the
+ring around the region (which removes its pose and depth-scale error relative to the others), and
+the heights above it are averaged per raster cell. Across layers each cell takes the median. The
+spall's extent is the part of the raster that lies deeper than a floor below that plane (for
+sweep layers: than half the depression's depth), connected to the region; its area, depth and
+volume follow.
 """
 
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
@@ -34,13 +36,26 @@ class ReliefMeasurement:
     centroid_uv: np.ndarray  # (2,)
     coverage: float  # share of the extent's raster cells seen by at least `min_views_per_cell` views
     extent_from_depth: bool = True  # False: the extent is the region's segmented cells
+    extent: np.ndarray | None = field(default=None, repr=False)  # (H, W) the extent on the raster
 
 
 class ReliefAccumulator:
     """Heights of one region from view after view; `measure()` gives the spall's figures."""
 
-    def __init__(self, plane: PlaneFrame, region_uv: np.ndarray, cell_m: float, cfg: ReliefConfig):
+    def __init__(
+        self,
+        plane: PlaneFrame,
+        region_uv: np.ndarray,
+        cell_m: float,
+        cfg: ReliefConfig,
+        edge_fraction: float = 0.0,
+    ):
+        """`edge_fraction` > 0: the extent's edge is where the depth reaches this share of the
+        depression's depth (90th percentile) when that is deeper than the floor: heights from
+        correlation windows blur a cavity's wall into a slope that crosses half its height at the
+        wall (registration/sweep.py)."""
         self.plane, self.cfg = plane, cfg
+        self.edge_fraction = edge_fraction
         res = cfg.raster_m
         pad = cfg.ring_outer_m + cfg.search_m + 2 * res
         self.lo = region_uv.min(axis=0) - pad
@@ -61,6 +76,12 @@ class ReliefAccumulator:
     @property
     def views(self) -> int:
         return len(self.layers)
+
+    def raster_uv(self) -> np.ndarray:
+        """(H, W, 2) plane coordinates of the raster's cells."""
+        H, W = self.shape
+        jj, ii = np.meshgrid(np.arange(W), np.arange(H))
+        return self.lo + np.stack([jj, ii], axis=-1) * self.cfg.raster_m
 
     def uv_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         res = self.cfg.raster_m
@@ -126,8 +147,8 @@ class ReliefAccumulator:
         med[count < self.cfg.min_views_per_cell] = np.nan
         return med.astype(np.float32), count
 
-    def _extent(self, h: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-        """(extent mask, depth below the plane (>= 0)) of the depression that touches the region."""
+    def _depth_below(self, h: np.ndarray) -> np.ndarray:
+        """Depth below the plane (m, 0 where unknown) of heights `h`: small holes filled, smoothed."""
         c = self.cfg
         depth = -_fill_holes(h, np.isfinite(h), c.hole_fill_px)
         if c.smooth_px > 1:
@@ -137,14 +158,35 @@ class ReliefAccumulator:
             den = cv2.blur(valid.astype(np.float32), k)
             with np.errstate(invalid="ignore", divide="ignore"):
                 depth = np.where(valid, num / den, np.nan)
-        deep = (np.nan_to_num(depth, nan=0.0) >= c.floor_m) & (self.dist_m <= c.search_m)
+        return np.nan_to_num(depth, nan=0.0)
+
+    def _ring_around(self, mask: np.ndarray) -> np.ndarray:
+        """The reference ring around a mask of the raster (and the region's cells)."""
+        c = self.cfg
+        outside = cv2.distanceTransform((~(mask | self.footprint)).astype(np.uint8), cv2.DIST_L2, 5)
+        ring = (outside * c.raster_m >= c.ring_inner_m) & (outside * c.raster_m <= c.ring_outer_m)
+        return ring & self.window
+
+    def _extent(self, h: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """(extent mask, depth below the plane (>= 0)) of the depression that touches the region."""
+        c = self.cfg
+        depth0 = self._depth_below(h)
+        extent = self._connected(depth0 >= c.floor_m)
+        if extent is not None and self.edge_fraction > 0:
+            edge_m = self.edge_fraction * float(np.percentile(depth0[extent], 90))
+            if edge_m > c.floor_m:
+                extent = self._connected(depth0 >= edge_m)
+        if extent is None:
+            return None
+        return _close(extent, c.close_px), np.clip(depth0, 0.0, None)
+
+    def _connected(self, deep: np.ndarray) -> np.ndarray | None:
+        """The parts of `deep` within the search distance that touch the region's cells."""
+        deep = deep & (self.dist_m <= self.cfg.search_m)
         _, lab = cv2.connectedComponents(deep.astype(np.uint8), connectivity=8)
         hit = np.unique(lab[self.footprint & deep])
         hit = hit[hit > 0]
-        if not len(hit):
-            return None
-        extent = _close(np.isin(lab, hit), c.close_px)
-        return extent, np.clip(np.nan_to_num(depth, nan=0.0), 0.0, None)
+        return np.isin(lab, hit) if len(hit) else None
 
     def measure(self, segment_iou: float | None = None) -> ReliefMeasurement | None:
         """Extent, area, depth and volume of the depression; None if too few views or no depression.
@@ -173,6 +215,16 @@ class ReliefAccumulator:
             return m
         return None if got is None else self._figures(*got)
 
+    def measure_within(self, extent: np.ndarray, from_depth: bool = True) -> ReliefMeasurement | None:
+        """Depth and volume over a given extent (a mask of this raster, e.g. found with other
+        layers), the layers levelled on the ring around it; None if too few views."""
+        if self.views < self.cfg.min_views or extent.shape != self.shape or not extent.any():
+            return None
+        h, count = self.height_m(self._ring_around(extent))
+        m = self._figures(extent, np.clip(self._depth_below(h), 0.0, None), count)
+        m.extent_from_depth = from_depth
+        return m
+
     def _depression(
         self, h: np.ndarray, count: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
@@ -183,9 +235,7 @@ class ReliefAccumulator:
         for _ in range(c.ring_iterations):
             if got is None:
                 return None
-            outside = cv2.distanceTransform((~(got[0] | self.footprint)).astype(np.uint8), cv2.DIST_L2, 5)
-            ring = (outside * c.raster_m >= c.ring_inner_m) & (outside * c.raster_m <= c.ring_outer_m)
-            ring &= self.window
+            ring = self._ring_around(got[0])
             if ring.sum() < 0.3 * self.ring.sum():
                 break  # the depression fills the window: keep the first ring
             h, count = self.height_m(ring)
@@ -211,6 +261,7 @@ class ReliefAccumulator:
             outline_uv=self.lo + big.astype(float) * c.raster_m,
             centroid_uv=centroid,
             coverage=float(np.mean(count[extent] >= c.min_views_per_cell)),
+            extent=extent,
         )
 
 

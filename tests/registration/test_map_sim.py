@@ -197,6 +197,10 @@ def test_stereo_registration_finds_the_defects(scan_log):
     assert ev.summary["spalling"]["recall"] >= 0.9
     assert ev.summary["false_per_10m2"] <= 1.0
     assert ev.summary["spalling"]["position_error_m_max"] <= 0.05
+    # the depth and volume targets, from stereo images: the plane-sweep relief (each
+    # view's stereo depth alone reads these 15-60 mm spalls 46% too shallow, volume 42% short)
+    assert ev.summary["spalling"]["max_depth_rel_error_median"] <= 0.24
+    assert ev.summary["spalling"]["volume_rel_error_median"] <= 0.19
     assert ev.summary["depth_steps"]["false_per_10m2"] <= 1.0
 
 

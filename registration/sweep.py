@@ -1,0 +1,185 @@
+"""Heights above a defect's plane from pairs of views by plane sweep (motion stereo).
+
+The left-right stereo pair has a 0.11 m baseline: at 1.5 m a spall 20 mm deep moves the disparity
+by under a pixel, and SGBM's block and smoothness terms flatten it. Two views of the flight taken
+farther apart (0.2-0.6 m) see the same relief with several times the parallax. For every raster
+cell of the region's plane (`PlaneFrame`) and every candidate height h along the plane's normal,
+the point is projected into both views and the two images are sampled there; the height whose
+patches (`patch_m` on the plane) agree best by zero-mean normalised cross-correlation is the
+cell's height (parabola through the best score and its neighbours). Cells whose best score is
+low or not clearly better than the sweep's ends are left unknown.
+
+A relative pose error of the two views mostly adds a plane (offset and tilt) to the heights,
+which the relief's levelling on the ring around the region removes (registration/relief.py).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from flightlog import CameraCalibration
+from registration.config import ReliefConfig, SweepConfig
+from registration.raster import PlaneFrame
+from registration.relief import ReliefAccumulator, ReliefMeasurement
+
+
+@dataclass
+class SweepView:
+    """A gray image (float32) and its camera pose."""
+
+    image: np.ndarray
+    T_world_cam: np.ndarray
+
+    @property
+    def centre_world(self) -> np.ndarray:
+        return self.T_world_cam[:3, 3]
+
+
+def _max_radius2(cam: CameraCalibration) -> float:
+    """Squared normalised radius of the image's corners (undistorted), with a margin."""
+    corners = np.array([[0, 0], [cam.width - 1, 0], [0, cam.height - 1], [cam.width - 1, cam.height - 1]])
+    return 1.2 * float((cam.undistort_normalized(corners.astype(np.float64)) ** 2).sum(axis=1).max())
+
+
+def _sample(cam: CameraCalibration, view: SweepView, X_world: np.ndarray, shape) -> np.ndarray:
+    """The view's intensities at world points (H*W, 3) as an (H, W) raster; NaN outside the image
+    or behind the camera."""
+    R, t = view.T_world_cam[:3, :3], view.T_world_cam[:3, 3]
+    p_cam = (X_world - t) @ R
+    front = p_cam[:, 2] > 1e-3
+    # far outside the field of view the distortion polynomial folds points back into the image
+    xn = p_cam[:, :2] / np.where(front, p_cam[:, 2], 1.0)[:, None]
+    front &= np.einsum("ij,ij->i", xn, xn) <= _max_radius2(cam)
+    px = np.full((len(X_world), 2), -1e6, np.float32)
+    if front.any():
+        px[front] = cam.project(p_cam[front]).astype(np.float32)
+    H, W = shape
+    mx, my = px[:, 0].reshape(H, W), px[:, 1].reshape(H, W)
+    out = cv2.remap(view.image, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
+    h, w = view.image.shape[:2]
+    inside = (mx >= 0) & (mx <= w - 1) & (my >= 0) & (my <= h - 1)
+    return np.where(inside, out, np.nan).astype(np.float32)
+
+
+def _zncc(a: np.ndarray, b: np.ndarray, k: int) -> np.ndarray:
+    """Zero-mean normalised cross-correlation of k x k patches of two rasters (NaN: not sampled)."""
+    valid = np.isfinite(a) & np.isfinite(b)
+    a0, b0 = np.where(valid, a, 0.0).astype(np.float32), np.where(valid, b, 0.0).astype(np.float32)
+    box = lambda x: cv2.boxFilter(x, -1, (k, k), normalize=False, borderType=cv2.BORDER_CONSTANT)  # noqa: E731
+    n = box(valid.astype(np.float32))
+    sa, sb = box(a0), box(b0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cov = box(a0 * b0) - sa * sb / n
+        va = box(a0 * a0) - sa * sa / n
+        vb = box(b0 * b0) - sb * sb / n
+        score = cov / np.sqrt(np.maximum(va * vb, 1e-12))
+    score[(n < 0.8 * k * k) | (va <= 1e-6 * n) | (vb <= 1e-6 * n)] = np.nan
+    return score
+
+
+def sweep_heights(
+    cam: CameraCalibration,
+    ref: SweepView,
+    other: SweepView,
+    plane: PlaneFrame,
+    uv: np.ndarray,
+    raster_m: float,
+    cfg: SweepConfig,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(height above `plane` (H, W) m, NaN where unknown; best score (H, W)) of the raster cells at
+    plane coordinates `uv` (H, W, 2), `raster_m` apart, from the two views."""
+    H, W = uv.shape[:2]
+    base = plane.to_3d(uv.reshape(-1, 2))
+    heights = np.arange(-cfg.depth_range_m, cfg.height_range_m + 1e-12, cfg.step_m)
+    k = max(3, 2 * round(cfg.patch_m / raster_m / 2) + 1)  # odd, in raster cells
+    scores = np.full((len(heights), H, W), np.nan, np.float32)
+    for i, h in enumerate(heights):
+        X = base + h * plane.normal
+        scores[i] = _zncc(_sample(cam, ref, X, (H, W)), _sample(cam, other, X, (H, W)), k)
+    filled = np.where(np.isfinite(scores), scores, -np.inf)
+    best = np.argmax(filled, axis=0)
+    top = np.take_along_axis(filled, best[None], 0)[0]
+    # sub-step: a parabola through the best score and its two neighbours
+    lo, hi = np.clip(best - 1, 0, len(heights) - 1), np.clip(best + 1, 0, len(heights) - 1)
+    s_lo = np.take_along_axis(filled, lo[None], 0)[0]
+    s_hi = np.take_along_axis(filled, hi[None], 0)[0]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        denom = s_lo - 2 * top + s_hi
+        offset = np.where(np.isfinite(denom) & (denom < 0), 0.5 * (s_lo - s_hi) / denom, 0.0)
+    h_best = heights[best] + np.clip(offset, -0.5, 0.5) * cfg.step_m
+    ok = np.isfinite(top) & (top >= cfg.min_score) & (best > 0) & (best < len(heights) - 1)
+    return np.where(ok, h_best, np.nan), np.where(np.isfinite(top), top, np.nan)
+
+
+def pick_pairs(centres_world: np.ndarray, cfg: SweepConfig) -> list[tuple[int, int]]:
+    """Pairs (reference, other) of view positions (N, 3), best views first, up to `cfg.pairs`: each
+    view with the farthest other view within the baseline range, and with the farthest on the
+    opposite side of it too, so that the pairs' occlusions (a cavity wall hidden from one view)
+    fall on different cells and the median across pairs removes them. No pair twice."""
+    out: list[tuple[int, int]] = []
+    seen: set[frozenset[int]] = set()
+    for i in range(len(centres_world)):
+        d = centres_world - centres_world[i]
+        b = np.linalg.norm(d, axis=1)
+        ok = np.nonzero((b >= cfg.min_baseline_m) & (b <= cfg.max_baseline_m))[0]
+        ok = [int(j) for j in ok[np.argsort(-b[ok])] if frozenset((i, int(j))) not in seen]
+        if not ok:
+            continue
+        picks = [ok[0]]
+        opposite = [j for j in ok[1:] if d[j] @ d[ok[0]] < 0]
+        if opposite:
+            picks.append(opposite[0])
+        for j in picks:
+            if len(out) < cfg.pairs:
+                out.append((i, j))
+                seen.add(frozenset((i, j)))
+    return out
+
+
+def sweep_reliefs(
+    regions: list[tuple[str, PlaneFrame, np.ndarray, list[int]]],
+    view_of: Callable[[int], SweepView | None],
+    cam: CameraCalibration,
+    cfg: ReliefConfig,
+    cell_m: float,
+    on_region: Callable[[], None] | None = None,
+    segmented: set[str] | frozenset[str] = frozenset(),
+    segment_iou: float | None = None,
+    extents: dict[str, ReliefMeasurement] | None = None,
+) -> dict[str, ReliefMeasurement]:
+    """Relief figures of regions (id, plane, cell positions in the plane (K, 2), view indices best
+    first) with one layer of heights per view pair of the region's best `cfg.views` views
+    (`pick_pairs`); otherwise as `relief.measure_reliefs` (`view_of(index)`: a view or None when it
+    is unusable; `on_region()` after each region).
+
+    `extents`: per region, a measurement of the same raster (the stereo layers') whose extent is
+    kept: stereo outlines a cavity sharply where it resolves it, the sweep measures its depth. The
+    other regions take the sweep's own extent."""
+    if segmented and segment_iou is None:
+        raise ValueError("segmented regions need a segment_iou")
+    out = {}
+    layer_cfg = cfg.model_copy(update={"smooth_px": cfg.sweep.smooth_px})
+    for rid, plane, uv, views in regions:
+        acc = ReliefAccumulator(plane, uv, cell_m, layer_cfg, cfg.sweep.edge_fraction)
+        grid = acc.raster_uv()
+        loaded = [sv for sv in (view_of(int(v)) for v in views[: cfg.views]) if sv is not None]
+        if len(loaded) >= 2:
+            centres = np.array([sv.centre_world for sv in loaded])
+            for a, b in pick_pairs(centres, cfg.sweep):
+                h, _ = sweep_heights(cam, loaded[a], loaded[b], plane, grid, cfg.raster_m, cfg.sweep)
+                ok = np.isfinite(h)
+                acc.add_view(plane.to_3d(grid[ok]) + h[ok][:, None] * plane.normal)
+        given = (extents or {}).get(rid)
+        if given is not None and given.extent is not None:
+            m = acc.measure_within(given.extent, given.extent_from_depth)
+        else:
+            m = acc.measure(segment_iou if rid in segmented else None)
+        if m is not None:
+            out[rid] = m
+        if on_region is not None:
+            on_region()
+    return out

@@ -1,0 +1,127 @@
+"""Plane sweep between two views: heights of a textured wall with a flat-bottomed cavity, rendered
+exactly (ray casting of the wall, the cavity's floor and its walls), and the spall figures from
+pairs of views."""
+
+import cv2
+import numpy as np
+import pytest
+
+from flightlog import CameraCalibration
+from registration.config import ReliefConfig, SweepConfig
+from registration.relief import ReliefAccumulator, ReliefMeasurement, plane_of
+from registration.sweep import SweepView, pick_pairs, sweep_heights, sweep_reliefs
+
+F_PX, W, H = 458.0, 376, 240
+CAM = CameraCalibration(np.eye(4), (W, H), (F_PX, F_PX, W / 2, H / 2))
+DEPTH_M, RADIUS_M, STANDOFF_M = 0.02, 0.05, 1.4
+TEX_MM = 1.0  # texture resolution on the wall
+
+
+@pytest.fixture(scope="module")
+def texture() -> np.ndarray:
+    """A concrete-like random texture over 1.2 x 1.2 m of the wall, 1 mm per texel."""
+    rng = np.random.default_rng(3)
+    t = cv2.GaussianBlur(rng.random((1200, 1200)).astype(np.float32), (0, 0), 2.0)
+    return (t - t.min()) / np.ptp(t) * 200 + 20
+
+
+def _render(texture: np.ndarray, centre_world: np.ndarray) -> SweepView:
+    """The wall is z = 0 (normal +z, towards the camera) with a cylinder cavity at the origin; the
+    camera looks straight down from `centre_world` (its x along the world's x, y along -y)."""
+    T = np.eye(4)
+    T[:3, :3] = np.diag([1.0, -1.0, -1.0])
+    T[:3, 3] = centre_world
+    u, v = np.meshgrid(np.arange(W, dtype=np.float64), np.arange(H, dtype=np.float64))
+    d = np.stack([(u - W / 2) / F_PX, (v - H / 2) / F_PX, np.ones_like(u)], axis=-1) @ T[:3, :3].T
+    o = T[:3, 3]
+    hit = o + d * ((0.0 - o[2]) / d[..., 2])[..., None]  # the wall's plane
+    inside = np.hypot(hit[..., 0], hit[..., 1]) < RADIUS_M
+    floor = o + d * ((-DEPTH_M - o[2]) / d[..., 2])[..., None]
+    on_floor = inside & (np.hypot(floor[..., 0], floor[..., 1]) < RADIUS_M)
+    # otherwise the ray enters the cavity and meets its wall: where it crosses the cylinder
+    a = d[..., 0] ** 2 + d[..., 1] ** 2
+    b = 2 * (o[0] * d[..., 0] + o[1] * d[..., 1])
+    c = o[0] ** 2 + o[1] ** 2 - RADIUS_M**2
+    t_wall = (-b + np.sqrt(np.maximum(b * b - 4 * a * c, 0.0))) / np.maximum(2 * a, 1e-12)
+    wall = o + d * t_wall[..., None]
+    p = np.where(on_floor[..., None], floor, np.where(inside[..., None], wall, hit))
+    # the wall's texture unrolled around the cylinder; floor and face share the face texture
+    px = p[..., 0] * 1000 / TEX_MM + 600
+    py = np.where(inside & ~on_floor, p[..., 2] * 1000 / TEX_MM + 300, p[..., 1] * 1000 / TEX_MM + 600)
+    img = cv2.remap(texture, px.astype(np.float32), py.astype(np.float32), cv2.INTER_LINEAR)
+    return SweepView(img.astype(np.float32), T)
+
+
+def test_pairs_take_the_farthest_views_in_range_on_both_sides():
+    x = np.arange(0.0, 1.01, 0.05)
+    centres = np.stack([x, np.zeros_like(x), np.ones_like(x)], axis=1)
+    order = [10, 9, 11, 4, 16, 6, 14]  # best views first: the middle of the pass
+    c = centres[order]
+    cfg = SweepConfig(pairs=5, min_baseline_m=0.2, max_baseline_m=0.4)
+    pairs = pick_pairs(c, cfg)
+    assert len(pairs) == 5 and len({frozenset(p) for p in pairs}) == 5
+    for a, b in pairs:
+        assert 0.2 - 1e-9 <= np.linalg.norm(c[a] - c[b]) <= 0.4 + 1e-9
+    # the best view pairs with the farthest view in range on each side of it
+    (r0, o0), (r1, o1) = pairs[:2]
+    assert r0 == r1 == 0
+    assert np.linalg.norm(c[o0] - c[0]) == pytest.approx(0.3)
+    assert (c[o0, 0] - c[0, 0]) * (c[o1, 0] - c[0, 0]) < 0
+    assert pick_pairs(c, SweepConfig(min_baseline_m=0.9, max_baseline_m=1.0)) == []
+
+
+def test_sweep_recovers_a_cavity_too_shallow_for_the_stereo_baseline(texture):
+    # 20 mm at 1.4 m: 0.5 px of disparity with the 0.11 m stereo baseline; 0.4 m apart, 1.9 px
+    a = _render(texture, np.array([-0.2, 0.0, STANDOFF_M]))
+    b = _render(texture, np.array([0.2, 0.02, STANDOFF_M]))
+    plane = plane_of(np.array([0.0, 0.0, 1.0]), np.zeros(3))
+    res = 0.004
+    g = np.arange(-0.12, 0.12 + 1e-9, res)
+    uu, vv = np.meshgrid(g, g)
+    uv = np.stack([uu, vv], axis=-1)
+    h, score = sweep_heights(CAM, a, b, plane, uv, res, SweepConfig())
+    xyz = plane.to_3d(uv.reshape(-1, 2)).reshape(uv.shape[0], uv.shape[1], 3)
+    r = np.hypot(xyz[..., 0], xyz[..., 1])
+    floor = r < RADIUS_M - 0.02
+    face = (r > RADIUS_M + 0.03) & (np.abs(xyz[..., :2]).max(axis=-1) < 0.1)  # patches inside the raster
+    assert np.isfinite(h[floor]).mean() > 0.9 and np.isfinite(h[face]).mean() > 0.9
+    assert np.nanmedian(h[floor]) == pytest.approx(-DEPTH_M, abs=0.002)
+    assert abs(np.nanmedian(h[face])) < 0.001
+    assert np.nanmedian(score[face]) > 0.8
+    # an untextured pair gives no heights rather than wrong ones
+    flat = SweepView(np.full((H, W), 100.0, np.float32), a.T_world_cam)
+    h_flat, _ = sweep_heights(CAM, flat, SweepView(flat.image, b.T_world_cam), plane, uv, res, SweepConfig())
+    assert not np.isfinite(h_flat).any()
+
+
+def test_spall_figures_from_pairs_of_views(texture):
+    xs = np.arange(-0.3, 0.31, 0.1)
+    views = [_render(texture, np.array([x, 0.01 * k, STANDOFF_M])) for k, x in enumerate(xs)]
+    plane = plane_of(np.array([0.0, 0.0, 1.0]), np.zeros(3))
+    # the region's cells: the map's 1 cm cells within the cavity, seen slightly smaller
+    g = np.arange(-0.06, 0.061, 0.01)
+    cells = np.array([(x, y) for x in g for y in g if np.hypot(x, y) < RADIUS_M - 0.01])
+    order = list(np.argsort(np.abs(xs)))  # best views: the most fronto-parallel first
+    cfg = ReliefConfig()
+    got = sweep_reliefs([("s1", plane, cells, order)], lambda i: views[i], CAM, cfg, 0.01)
+    m = got["s1"]
+    true_area = np.pi * RADIUS_M**2
+    assert m.views >= 3
+    assert m.max_depth_m == pytest.approx(DEPTH_M, rel=0.15)
+    assert m.area_m2 == pytest.approx(true_area, rel=0.2)
+    assert m.volume_m3 == pytest.approx(true_area * DEPTH_M, rel=0.2)
+    assert np.linalg.norm(m.centroid_uv) < 0.01
+    # an extent given by other layers (stereo's outline) is kept; the sweep measures depth in it
+    acc = ReliefAccumulator(plane, cells, 0.01, cfg)
+    disc = np.linalg.norm(acc.raster_uv(), axis=-1) < RADIUS_M
+    given = ReliefMeasurement(0.0, 0.0, 0.0, 0.0, 0, np.zeros((0, 2)), np.zeros(2), 1.0, False, disc)
+    within = sweep_reliefs(
+        [("s1", plane, cells, order)], lambda i: views[i], CAM, cfg, 0.01, extents={"s1": given}
+    )
+    w = within["s1"]
+    assert w.area_m2 == pytest.approx(disc.sum() * cfg.raster_m**2) and not w.extent_from_depth
+    # (the correlation patch and the smoothing round the vertical wall off inside the rim)
+    assert w.mean_depth_m == pytest.approx(DEPTH_M, rel=0.2)
+    assert w.volume_m3 == pytest.approx(true_area * DEPTH_M, rel=0.2)
+    # unreadable views are skipped; with fewer than two left there is no measurement
+    assert sweep_reliefs([("s1", plane, cells, order)], lambda i: None, CAM, cfg, 0.01) == {}
