@@ -52,6 +52,7 @@ class DefectMeasurement:
     mean_width_m: float | None = None
     plane_rms_m: float | None = None
     extent_source: str = "votes"
+    depth_source: str | None = None  # spall: "mesh", "stereo" (views' stereo depth), "sweep", "groundtruth"
     width_method: str | None = None  # crack: "profile" (sub-pixel) or "binary"
     geometric_edge_fraction: float | None = None  # share of the outline confirmed by depth edges
     lat_deg: float | None = None
@@ -172,6 +173,7 @@ class RegionMeasurer:
             m.max_depth_m = float(depth.max())
             m.mean_depth_m = float((depth * proj_area).sum() / max(proj_area.sum(), 1e-12))
             m.volume_m3 = float((depth * proj_area).sum())
+            m.depth_source = "mesh"
         else:
             skel = thin(smooth_mask(raster.mask, 0.5 * self.voxel_m / self.cfg.raster_m))
             spur_px = round(self.cfg.crack_spur_m / self.cfg.raster_m)

@@ -348,6 +348,7 @@ def _relief(
             log.info("spall %s: no relief from the views; mesh measurements kept", d.id)
             continue
         d.max_depth_m, d.mean_depth_m = r.max_depth_m, r.mean_depth_m
+        d.depth_source = "groundtruth" if cfg.depth.source == "groundtruth" else r.depth_source
         # a segmented cavity keeps its outline and area; the views give its depth
         if not r.extent_from_depth:
             d.volume_m3 = r.mean_depth_m * d.area_m2

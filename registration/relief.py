@@ -37,6 +37,7 @@ class ReliefMeasurement:
     coverage: float  # share of the extent's raster cells seen by at least `min_views_per_cell` views
     extent_from_depth: bool = True  # False: the extent is the region's segmented cells
     extent: np.ndarray | None = field(default=None, repr=False)  # (H, W) the extent on the raster
+    depth_source: str = "stereo"  # what the layers were: "stereo" (or ground-truth) depth, or "sweep"
 
 
 class ReliefAccumulator:

@@ -179,6 +179,7 @@ def sweep_reliefs(
         else:
             m = acc.measure(segment_iou if rid in segmented else None)
         if m is not None:
+            m.depth_source = "sweep"
             out[rid] = m
         if on_region is not None:
             on_region()

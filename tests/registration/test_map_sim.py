@@ -107,6 +107,7 @@ def test_oracle_registration_meets_targets(scan_log, tmp_path):
         if f["properties"]["class"] == "spalling":
             lon, lat = f["geometry"]["coordinates"][0][0][:2]
             assert abs(lat - 40.8194) < 0.001 and abs(lon + 73.9499) < 0.001
+            assert f["properties"]["depth_source"] in ("groundtruth", "mesh")  # how depth was measured
     pc = import_open3d().t.io.read_point_cloud(str(files["map"]))
     assert len(pc.point.positions) == len(result.surface)
     cls = pc.point["class"].numpy().ravel()
@@ -127,6 +128,7 @@ def test_oracle_registration_meets_targets(scan_log, tmp_path):
     assert verify.returncode == 0, verify.stderr
     html = write_report(outputs).read_text()
     assert html.count("data:image/png;base64") >= len(result.defects) + 3
+    assert "(groundtruth)" in html
 
 
 @pytest.mark.slow
@@ -201,6 +203,7 @@ def test_stereo_registration_finds_the_defects(scan_log):
     # view's stereo depth alone reads these 15-60 mm spalls 46% too shallow, volume 42% short)
     assert ev.summary["spalling"]["max_depth_rel_error_median"] <= 0.24
     assert ev.summary["spalling"]["volume_rel_error_median"] <= 0.19
+    assert "sweep" in {d.depth_source for d in result.defects if d.kind == "spalling"}
     assert ev.summary["depth_steps"]["false_per_10m2"] <= 1.0
 
 
