@@ -45,15 +45,15 @@ def _max_radius2(cam: CameraCalibration) -> float:
     return 1.2 * float((cam.undistort_normalized(corners.astype(np.float64)) ** 2).sum(axis=1).max())
 
 
-def _sample(cam: CameraCalibration, view: SweepView, X_world: np.ndarray, shape) -> np.ndarray:
-    """The view's intensities at world points (H*W, 3) as an (H, W) raster; NaN outside the image
-    or behind the camera."""
+def _sample(cam: CameraCalibration, view: SweepView, X_world: np.ndarray, shape, max_r2: float) -> np.ndarray:
+    """The view's intensities at world points (H*W, 3) as an (H, W) raster; NaN outside the image,
+    beyond the squared normalised radius `max_r2` (`_max_radius2`) or behind the camera."""
     R, t = view.T_world_cam[:3, :3], view.T_world_cam[:3, 3]
     p_cam = (X_world - t) @ R
     front = p_cam[:, 2] > 1e-3
     # far outside the field of view the distortion polynomial folds points back into the image
     xn = p_cam[:, :2] / np.where(front, p_cam[:, 2], 1.0)[:, None]
-    front &= np.einsum("ij,ij->i", xn, xn) <= _max_radius2(cam)
+    front &= np.einsum("ij,ij->i", xn, xn) <= max_r2
     px = np.full((len(X_world), 2), -1e6, np.float32)
     if front.any():
         px[front] = cam.project(p_cam[front]).astype(np.float32)
@@ -96,10 +96,12 @@ def sweep_heights(
     base = plane.to_3d(uv.reshape(-1, 2))
     heights = np.arange(-cfg.depth_range_m, cfg.height_range_m + 1e-12, cfg.step_m)
     k = max(3, 2 * round(cfg.patch_m / raster_m / 2) + 1)  # odd, in raster cells
+    max_r2 = _max_radius2(cam)
     scores = np.full((len(heights), H, W), np.nan, np.float32)
     for i, h in enumerate(heights):
         X = base + h * plane.normal
-        scores[i] = _zncc(_sample(cam, ref, X, (H, W)), _sample(cam, other, X, (H, W)), k)
+        a, b = _sample(cam, ref, X, (H, W), max_r2), _sample(cam, other, X, (H, W), max_r2)
+        scores[i] = _zncc(a, b, k)
     filled = np.where(np.isfinite(scores), scores, -np.inf)
     best = np.argmax(filled, axis=0)
     top = np.take_along_axis(filled, best[None], 0)[0]
