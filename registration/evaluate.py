@@ -39,7 +39,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial import cKDTree
 
-from flightlog import DefectsTruth, DefectTruth, Trajectory
+from flightlog import DefectsTruth, DefectTruth, FlightLog, Trajectory
 from registration.config import RegionConfig
 from registration.pipeline import RegistrationResult
 from registration.vote import ViewRecord
@@ -154,15 +154,13 @@ def plan_standoff_m(path: Path | None) -> float | None:
     return float(standoff) if standoff else None
 
 
-def planned_gsd_m(result: RegistrationResult) -> float | None:
+def planned_gsd_m(flight: FlightLog | None, focal_px: float | None) -> float | None:
     """The GSD the mission was planned for in the registered camera: the plan's standoff over the
     views' focal length (m/px); None without a log, a plan with a standoff, or a focal length."""
-    if result.log_root is None or result.focal_px is None:
+    if flight is None or focal_px is None:
         return None
-    from flightlog import FlightLog
-
-    standoff = plan_standoff_m(FlightLog.open(result.log_root).mission_plan_path)
-    return standoff / result.focal_px if standoff else None
+    standoff = plan_standoff_m(flight.mission_plan_path)
+    return standoff / focal_px if standoff else None
 
 
 def views_within_gsd(views: list[ViewRecord], n_cells: int, focal_px: float, max_gsd_m: float) -> np.ndarray:
@@ -189,13 +187,8 @@ def _rel(a, b) -> float | None:
     return float((a - b) / abs(b))
 
 
-def _groundtruth(result: RegistrationResult) -> Trajectory | None:
-    if result.log_root is None:
-        return None
-    from flightlog import FlightLog
-
-    flight = FlightLog.open(result.log_root)
-    return flight.groundtruth.trajectory if flight.has_groundtruth else None
+def _groundtruth(flight: FlightLog | None) -> Trajectory | None:
+    return flight.groundtruth.trajectory if flight is not None and flight.has_groundtruth else None
 
 
 def evaluate(
@@ -208,7 +201,8 @@ def evaluate(
     body trajectory (default: the log's, if it has one) for the map-relative frame."""
     cfg = cfg or EvaluationConfig()
     s = result.surface
-    gt = groundtruth if groundtruth is not None else _groundtruth(result)
+    flight = FlightLog.open(result.log_root) if result.log_root is not None else None
+    gt = groundtruth if groundtruth is not None else _groundtruth(flight)
     T = None
     if gt is not None and result.trajectory_world is not None:
         T = map_alignment(result.trajectory_world, gt)
@@ -218,7 +212,7 @@ def evaluate(
     absolute_ok = world_source != "vio"
     verts = _moved(M, s.vertices_world)
     classified = result.votes.views >= cfg.min_views
-    planned = planned_gsd_m(result)
+    planned = planned_gsd_m(flight, result.focal_px)
     max_gsd = planned * cfg.max_gsd_factor if planned is not None and cfg.max_gsd_factor else None
     seen = classified
     if max_gsd is not None:
