@@ -18,15 +18,24 @@ from bridgescan.pipeline.config import FRAME_STEP
 from flight.config import PLANNER_PRESETS
 
 REDUCED = ["--camera-scale", "0.5", "--elements", "pier1", "--faces", "west"]
+DEMO_TIMEOUT_S = 2400  # the reduced demo takes ~7 min on 2 cores; CI machines have been 2x slower
+
+# the module fixture runs the demo inside the first test's setup, which pytest-timeout counts
+pytestmark = pytest.mark.timeout(DEMO_TIMEOUT_S + 1200)
 
 
 def _demo(out: Path) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "bridgescan", "demo", "--out", str(out), *REDUCED],
-        capture_output=True,
-        text=True,
-        timeout=1500,
-    )
+    try:
+        return subprocess.run(
+            [sys.executable, "-m", "bridgescan", "demo", "--out", str(out), *REDUCED],
+            capture_output=True,
+            text=True,
+            timeout=DEMO_TIMEOUT_S,
+        )
+    except subprocess.TimeoutExpired as e:  # say which stage it reached and how long each took
+        stdout = e.stdout.decode(errors="replace") if isinstance(e.stdout, bytes) else e.stdout or ""
+        stages = [line for line in stdout.splitlines() if line.startswith("[")]
+        pytest.fail(f"demo still running after {DEMO_TIMEOUT_S} s; its stages:\n" + "\n".join(stages))
 
 
 @pytest.fixture(scope="module")
