@@ -47,8 +47,9 @@ sys.modules["registration_scans"] = _scans  # dataclasses look their module up
 _spec.loader.exec_module(_scans)
 
 # the default: what the scans are measured with ("relief": the shipped plane-sweep relief;
-# "relief-stereo": the same from each view's stereo depth, the previous default)
-ORACLE_CONFIGS = ("gt", "stereo", "relief", "relief-stereo")
+# "relief-single": the sweep without its second, smaller-patch pass (the previous default);
+# "relief-stereo": the relief from each view's stereo depth)
+ORACLE_CONFIGS = ("gt", "stereo", "relief", "relief-single", "relief-stereo")
 CONFIGS = (*ORACLE_CONFIGS, "plain-vote")
 
 
@@ -70,9 +71,12 @@ def config(name: str, frame_step: int = 1):
     cfg = RegistrationConfig()
     cfg.depth.frame_step = frame_step
     cfg.depth.source = "groundtruth" if name == "gt" else "stereo"
-    cfg.relief.enabled = name in ("relief", "relief-stereo", "plain-vote")
+    cfg.relief.enabled = name in ("relief", "relief-single", "relief-stereo", "plain-vote")
     if name == "relief-stereo":
         cfg.relief.source = "stereo"
+    if name == "relief-single":
+        cfg.relief.sweep.refine_patch_m = None
+        cfg.relief.sweep.smooth_px = 5
     if name == "plain-vote":
         cfg.vote.incidence_weight_exp = 0.0
         cfg.measure.crack_seg_valley_share = 0.0

@@ -146,9 +146,14 @@ class SweepConfig(_Model):
     # where the stereo layers give no extent: the correlation patch blurs a cavity's wall into a
     # slope, so the sweep's edge is taken where the depth reaches this share of the depression's
     edge_fraction: float = Field(0.5, ge=0.0, lt=1.0)
-    # box filter of the depth raster (the relief's smooth_px for these layers): correlation
-    # heights are noisier than stereo's, and a spall's max depth is a high percentile of them
-    smooth_px: int = Field(5, ge=1)
+    # box filter of the depth raster (the relief's smooth_px for these layers): a spall's max depth
+    # is a high percentile of the heights, which must not follow single noisy cells
+    smooth_px: int = Field(3, ge=1)
+    # a second sweep with this smaller patch (None: none) within refine_range_m of each cell's
+    # first height: the 30 mm patch rounds a small spall's walls and floor off. Oracle scans of
+    # seeds 0-3 (bench/registration.py, relief vs relief-single): see the README's figures.
+    refine_patch_m: float | None = Field(0.018, gt=0.0)
+    refine_range_m: float = Field(0.036, gt=0.0)
 
 
 class ReliefConfig(_Model):

@@ -7,7 +7,9 @@ cell of the region's plane (`PlaneFrame`) and every candidate height h along the
 the point is projected into both views and the two images are sampled there; the height whose
 patches (`patch_m` on the plane) agree best by zero-mean normalised cross-correlation is the
 cell's height (parabola through the best score and its neighbours). Cells whose best score is
-low or not clearly better than the sweep's ends are left unknown.
+low or not clearly better than the sweep's ends are left unknown. A second sweep with a smaller
+patch then searches near each cell's height only (`refine_patch_m`, `refine_range_m`): the large
+patch settles the height without ambiguity, the small one rounds walls and floor off less.
 
 A relative pose error of the two views mostly adds a plane (offset and tilt) to the heights,
 which the relief's levelling on the ring around the region removes (registration/relief.py).
@@ -91,29 +93,63 @@ def sweep_heights(
     cfg: SweepConfig,
 ) -> tuple[np.ndarray, np.ndarray]:
     """(height above `plane` (H, W) m, NaN where unknown; best score (H, W)) of the raster cells at
-    plane coordinates `uv` (H, W, 2), `raster_m` apart, from the two views."""
+    plane coordinates `uv` (H, W, 2), `raster_m` apart, from the two views.
+
+    With `cfg.refine_patch_m`, a second sweep with that smaller patch searches only within
+    `cfg.refine_range_m` of each cell's first height: the large patch finds the height without
+    ambiguity, the small one blurs the cavity's walls and floor less. A cell keeps its first height
+    where the second is not confident."""
     H, W = uv.shape[:2]
     base = plane.to_3d(uv.reshape(-1, 2))
     heights = np.arange(-cfg.depth_range_m, cfg.height_range_m + 1e-12, cfg.step_m)
-    k = max(3, 2 * round(cfg.patch_m / raster_m / 2) + 1)  # odd, in raster cells
     max_r2 = _max_radius2(cam)
-    scores = np.full((len(heights), H, W), np.nan, np.float32)
+    scores = _scores(cam, ref, other, plane, base, heights, (H, W), _patch_px(cfg.patch_m, raster_m), max_r2)
+    h, top = _best(scores, heights, cfg.step_m, cfg.min_score)
+    if cfg.refine_patch_m is None or not np.isfinite(h).any():
+        return h, top
+    near = np.abs(heights[:, None, None] - h[None]) <= cfg.refine_range_m + 1e-9  # False where h is NaN
+    used = near.any(axis=(1, 2))
+    k = _patch_px(cfg.refine_patch_m, raster_m)
+    fine = np.full_like(scores, np.nan)
+    fine[used] = _scores(cam, ref, other, plane, base, heights[used], (H, W), k, max_r2)
+    fine[~near] = np.nan
+    h_fine, top_fine = _best(fine, heights, cfg.step_m, cfg.min_score)
+    take = np.isfinite(h_fine)
+    return np.where(take, h_fine, h), np.where(take, top_fine, top)
+
+
+def _patch_px(patch_m: float, raster_m: float) -> int:
+    """The correlation patch in raster cells (odd, at least 3)."""
+    return max(3, 2 * round(patch_m / raster_m / 2) + 1)
+
+
+def _scores(cam, ref, other, plane, base, heights, shape, k: int, max_r2: float) -> np.ndarray:
+    """ZNCC (len(heights), H, W) of the two views' k x k patches around the raster points `base`
+    (H*W, 3, world) moved by each height along the plane's normal."""
+    scores = np.full((len(heights), *shape), np.nan, np.float32)
     for i, h in enumerate(heights):
         X = base + h * plane.normal
-        a, b = _sample(cam, ref, X, (H, W), max_r2), _sample(cam, other, X, (H, W), max_r2)
+        a, b = _sample(cam, ref, X, shape, max_r2), _sample(cam, other, X, shape, max_r2)
         scores[i] = _zncc(a, b, k)
+    return scores
+
+
+def _best(scores: np.ndarray, heights: np.ndarray, step_m: float, min_score: float):
+    """(height (H, W), NaN where unknown; best score) from scores over heights: the best level,
+    refined by a parabola through it and its neighbours; unknown where the best score is below
+    `min_score`, or the best is at the end of the levels searched (or next to an unsearched one)."""
     filled = np.where(np.isfinite(scores), scores, -np.inf)
     best = np.argmax(filled, axis=0)
     top = np.take_along_axis(filled, best[None], 0)[0]
-    # sub-step: a parabola through the best score and its two neighbours
     lo, hi = np.clip(best - 1, 0, len(heights) - 1), np.clip(best + 1, 0, len(heights) - 1)
     s_lo = np.take_along_axis(filled, lo[None], 0)[0]
     s_hi = np.take_along_axis(filled, hi[None], 0)[0]
     with np.errstate(invalid="ignore", divide="ignore"):
         denom = s_lo - 2 * top + s_hi
         offset = np.where(np.isfinite(denom) & (denom < 0), 0.5 * (s_lo - s_hi) / denom, 0.0)
-    h_best = heights[best] + np.clip(offset, -0.5, 0.5) * cfg.step_m
-    ok = np.isfinite(top) & (top >= cfg.min_score) & (best > 0) & (best < len(heights) - 1)
+    h_best = heights[best] + np.clip(offset, -0.5, 0.5) * step_m
+    interior = (best > 0) & (best < len(heights) - 1) & np.isfinite(s_lo) & np.isfinite(s_hi)
+    ok = np.isfinite(top) & (top >= min_score) & interior
     return np.where(ok, h_best, np.nan), np.where(np.isfinite(top), top, np.nan)
 
 

@@ -125,3 +125,23 @@ def test_spall_figures_from_pairs_of_views(texture):
     assert w.volume_m3 == pytest.approx(true_area * DEPTH_M, rel=0.2)
     # unreadable views are skipped; with fewer than two left there is no measurement
     assert sweep_reliefs([("s1", plane, cells, order)], lambda i: None, CAM, cfg, 0.01) == {}
+
+
+def test_refinement_with_a_smaller_patch_sharpens_the_cavity_wall(texture):
+    a = _render(texture, np.array([-0.2, 0.0, STANDOFF_M]))
+    b = _render(texture, np.array([0.2, 0.02, STANDOFF_M]))
+    plane = plane_of(np.array([0.0, 0.0, 1.0]), np.zeros(3))
+    res = 0.004
+    g = np.arange(-0.1, 0.1 + 1e-9, res)
+    uv = np.stack(np.meshgrid(g, g), axis=-1)
+    r = np.hypot(uv[..., 0], uv[..., 1])
+    truth = np.where(r < RADIUS_M, -DEPTH_M, 0.0)
+    rim = np.abs(r - RADIUS_M) < 0.015  # where the 30 mm patch straddles face and floor
+    coarse, _ = sweep_heights(CAM, a, b, plane, uv, res, SweepConfig(refine_patch_m=None))
+    fine, _ = sweep_heights(CAM, a, b, plane, uv, res, SweepConfig())  # the default: refined
+    err_coarse = np.nanmedian(np.abs(coarse - truth)[rim])
+    err_fine = np.nanmedian(np.abs(fine - truth)[rim])
+    assert err_fine < 0.8 * err_coarse, (err_fine, err_coarse)
+    assert np.isfinite(fine[rim]).mean() >= np.isfinite(coarse[rim]).mean()
+    floor = r < RADIUS_M - 0.02
+    assert np.nanmedian(fine[floor]) == pytest.approx(-DEPTH_M, abs=0.002)
