@@ -70,15 +70,19 @@ def test_pairs_take_the_farthest_views_in_range_on_both_sides():
     assert pick_pairs(c, SweepConfig(min_baseline_m=0.9, max_baseline_m=1.0)) == []
 
 
-def test_sweep_recovers_a_cavity_too_shallow_for_the_stereo_baseline(texture):
-    # 20 mm at 1.4 m: 0.5 px of disparity with the 0.11 m stereo baseline; 0.4 m apart, 1.9 px
+def _pair_over_the_cavity(texture: np.ndarray, half_size_m: float, res: float):
+    """Two views 0.4 m apart over the cavity, its plane and the raster (H, W, 2) around it."""
     a = _render(texture, np.array([-0.2, 0.0, STANDOFF_M]))
     b = _render(texture, np.array([0.2, 0.02, STANDOFF_M]))
     plane = plane_of(np.array([0.0, 0.0, 1.0]), np.zeros(3))
+    g = np.arange(-half_size_m, half_size_m + 1e-9, res)
+    return a, b, plane, np.stack(np.meshgrid(g, g), axis=-1)
+
+
+def test_sweep_recovers_a_cavity_too_shallow_for_the_stereo_baseline(texture):
+    # 20 mm at 1.4 m: 0.5 px of disparity with the 0.11 m stereo baseline; 0.4 m apart, 1.9 px
     res = 0.004
-    g = np.arange(-0.12, 0.12 + 1e-9, res)
-    uu, vv = np.meshgrid(g, g)
-    uv = np.stack([uu, vv], axis=-1)
+    a, b, plane, uv = _pair_over_the_cavity(texture, 0.12, res)
     h, score = sweep_heights(CAM, a, b, plane, uv, res, SweepConfig())
     xyz = plane.to_3d(uv.reshape(-1, 2)).reshape(uv.shape[0], uv.shape[1], 3)
     r = np.hypot(xyz[..., 0], xyz[..., 1])
@@ -128,12 +132,8 @@ def test_spall_figures_from_pairs_of_views(texture):
 
 
 def test_refinement_with_a_smaller_patch_sharpens_the_cavity_wall(texture):
-    a = _render(texture, np.array([-0.2, 0.0, STANDOFF_M]))
-    b = _render(texture, np.array([0.2, 0.02, STANDOFF_M]))
-    plane = plane_of(np.array([0.0, 0.0, 1.0]), np.zeros(3))
     res = 0.004
-    g = np.arange(-0.1, 0.1 + 1e-9, res)
-    uv = np.stack(np.meshgrid(g, g), axis=-1)
+    a, b, plane, uv = _pair_over_the_cavity(texture, 0.1, res)
     r = np.hypot(uv[..., 0], uv[..., 1])
     truth = np.where(r < RADIUS_M, -DEPTH_M, 0.0)
     rim = np.abs(r - RADIUS_M) < 0.015  # where the 30 mm patch straddles face and floor
