@@ -47,7 +47,8 @@ sys.modules["registration_scans"] = _scans  # dataclasses look their module up
 _spec.loader.exec_module(_scans)
 
 # the default: what the scans are measured with ("relief": the shipped plane-sweep relief;
-# "relief-single": the sweep without its second, smaller-patch pass (the previous default);
+# "relief-single": the sweep without its second, smaller-patch pass, 5 px smoothing (the previous
+# default's settings; its peak test now also asks for both neighbouring levels sampled);
 # "relief-stereo": the relief from each view's stereo depth)
 ORACLE_CONFIGS = ("gt", "stereo", "relief", "relief-single", "relief-stereo")
 CONFIGS = (*ORACLE_CONFIGS, "plain-vote")
