@@ -25,6 +25,7 @@ import numpy as np
 
 from flightlog import CameraCalibration
 from registration.config import ReliefConfig, SweepConfig
+from registration.evidence import odd_px
 from registration.raster import PlaneFrame
 from registration.relief import ReliefAccumulator, ReliefMeasurement
 
@@ -102,35 +103,28 @@ def sweep_heights(
     H, W = uv.shape[:2]
     base = plane.to_3d(uv.reshape(-1, 2))
     heights = np.arange(-cfg.depth_range_m, cfg.height_range_m + 1e-12, cfg.step_m)
-    max_r2 = _max_radius2(cam)
-    scores = _scores(cam, ref, other, plane, base, heights, (H, W), _patch_px(cfg.patch_m, raster_m), max_r2)
-    h, top = _best(scores, heights, cfg.step_m, cfg.min_score)
-    if cfg.refine_patch_m is None or not np.isfinite(h).any():
+    patches = [cfg.patch_m] + ([cfg.refine_patch_m] if cfg.refine_patch_m is not None else [])
+    ks = [max(3, odd_px(p / raster_m)) for p in patches]  # in raster cells
+    scores = _scores(cam, ref, other, plane, base, heights, (H, W), ks, _max_radius2(cam))
+    h, top = _best(scores[0], heights, cfg.step_m, cfg.min_score)
+    if len(scores) == 1 or not np.isfinite(h).any():
         return h, top
     near = np.abs(heights[:, None, None] - h[None]) <= cfg.refine_range_m + 1e-9  # False where h is NaN
-    used = near.any(axis=(1, 2))
-    k = _patch_px(cfg.refine_patch_m, raster_m)
-    fine = np.full_like(scores, np.nan)
-    fine[used] = _scores(cam, ref, other, plane, base, heights[used], (H, W), k, max_r2)
-    fine[~near] = np.nan
-    h_fine, top_fine = _best(fine, heights, cfg.step_m, cfg.min_score)
+    h_fine, top_fine = _best(np.where(near, scores[1], np.nan), heights, cfg.step_m, cfg.min_score)
     take = np.isfinite(h_fine)
     return np.where(take, h_fine, h), np.where(take, top_fine, top)
 
 
-def _patch_px(patch_m: float, raster_m: float) -> int:
-    """The correlation patch in raster cells (odd, at least 3)."""
-    return max(3, 2 * round(patch_m / raster_m / 2) + 1)
-
-
-def _scores(cam, ref, other, plane, base, heights, shape, k: int, max_r2: float) -> np.ndarray:
-    """ZNCC (len(heights), H, W) of the two views' k x k patches around the raster points `base`
-    (H*W, 3, world) moved by each height along the plane's normal."""
-    scores = np.full((len(heights), *shape), np.nan, np.float32)
+def _scores(cam, ref, other, plane, base, heights, shape, ks: list[int], max_r2: float) -> list[np.ndarray]:
+    """Per patch size k in `ks`, the ZNCC (len(heights), H, W) of the two views' k x k patches
+    around the raster points `base` (H*W, 3, world) moved by each height along the plane's normal;
+    each height's two images are sampled once for all sizes."""
+    scores = [np.full((len(heights), *shape), np.nan, np.float32) for _ in ks]
     for i, h in enumerate(heights):
         X = base + h * plane.normal
         a, b = _sample(cam, ref, X, shape, max_r2), _sample(cam, other, X, shape, max_r2)
-        scores[i] = _zncc(a, b, k)
+        for stack, k in zip(scores, ks, strict=True):
+            stack[i] = _zncc(a, b, k)
     return scores
 
 
