@@ -49,8 +49,18 @@ _spec.loader.exec_module(_scans)
 # the default: what the scans are measured with ("relief": the shipped plane-sweep relief;
 # "relief-single": the sweep without its second, smaller-patch pass, 5 px smoothing (the previous
 # default's settings; its peak test now also asks for both neighbouring levels sampled);
-# "relief-stereo": the relief from each view's stereo depth)
-ORACLE_CONFIGS = ("gt", "stereo", "relief", "relief-single", "relief-stereo")
+# "relief-unchecked": the sweep's depth kept where its view pairs disagree (`sweep.layers_agree`;
+# the previous default); "relief-aligned": each pair aligned across its baseline first
+# (`sweep.residual_shift_m`); "relief-stereo": the relief from each view's stereo depth)
+ORACLE_CONFIGS = (
+    "gt",
+    "stereo",
+    "relief",
+    "relief-single",
+    "relief-unchecked",
+    "relief-aligned",
+    "relief-stereo",
+)
 CONFIGS = (*ORACLE_CONFIGS, "plain-vote")
 
 
@@ -72,12 +82,16 @@ def config(name: str, frame_step: int = 1):
     cfg = RegistrationConfig()
     cfg.depth.frame_step = frame_step
     cfg.depth.source = "groundtruth" if name == "gt" else "stereo"
-    cfg.relief.enabled = name in ("relief", "relief-single", "relief-stereo", "plain-vote")
+    cfg.relief.enabled = name.startswith("relief") or name == "plain-vote"
     if name == "relief-stereo":
         cfg.relief.source = "stereo"
     if name == "relief-single":
         cfg.relief.sweep.refine_patch_m = None
         cfg.relief.sweep.smooth_px = 5
+    if name == "relief-unchecked":
+        cfg.relief.sweep.agree_rel = 1e6
+    if name == "relief-aligned":
+        cfg.relief.sweep.align_max_m = 0.05
     if name == "plain-vote":
         cfg.vote.incidence_weight_exp = 0.0
         cfg.measure.crack_seg_valley_share = 0.0

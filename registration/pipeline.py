@@ -331,7 +331,7 @@ def _relief(
     # ground-truth depth (simulated logs) isolates registration from depth errors: its layers only
     if cfg.relief.source == "sweep" and cfg.depth.source != "groundtruth":
         sweep_task = bar.add_task("spall depth by plane sweep", total=len(regions))
-        got = sweep_reliefs(
+        swept = sweep_reliefs(
             regions,
             lru_cache(maxsize=4 * cfg.relief.views)(frames.sweep_view),
             frames.cam,
@@ -342,6 +342,9 @@ def _relief(
             segment_iou=cfg.measure.segment_iou,
             extents=got,
         )
+        for rid in got.keys() - swept.keys():
+            log.info("spall %s: no plane-sweep relief (too few view pairs matched); stereo's kept", rid)
+        got = {**got, **swept}
     for d in spalls:
         r = got.get(d.id)
         if r is None:

@@ -226,6 +226,22 @@ class ReliefAccumulator:
         m.extent_from_depth = from_depth
         return m
 
+    def layer_depths_m(self, extent: np.ndarray, min_seen: float = 0.3) -> np.ndarray:
+        """Each layer's mean depth (m) below its own plane through the ring around `extent` (a mask
+        of this raster) over the extent's cells; NaN for a layer that sees under `min_seen` of
+        them or too little of the ring."""
+        ring = self._ring_around(extent)
+        n = max(int(extent.sum()), 1)
+        out = np.full(len(self.layers), np.nan)
+        for i, v in enumerate(self.layers):
+            layer = self._layer(*v, ring)
+            if layer is None:
+                continue
+            seen = np.isfinite(layer) & extent
+            if seen.sum() >= min_seen * n:
+                out[i] = -float(layer[seen].mean())
+        return out
+
     def _depression(
         self, h: np.ndarray, count: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:

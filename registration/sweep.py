@@ -92,9 +92,11 @@ def sweep_heights(
     uv: np.ndarray,
     raster_m: float,
     cfg: SweepConfig,
+    face: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """(height above `plane` (H, W) m, NaN where unknown; best score (H, W)) of the raster cells at
-    plane coordinates `uv` (H, W, 2), `raster_m` apart, from the two views.
+    plane coordinates `uv` (H, W, 2), `raster_m` apart, from the two views. `face` (H, W) bool:
+    the cells on the undamaged surface around the region, which align the two views (all: None).
 
     With `cfg.refine_patch_m`, a second sweep with that smaller patch searches only within
     `cfg.refine_range_m` of each cell's first height: the large patch finds the height without
@@ -103,9 +105,14 @@ def sweep_heights(
     H, W = uv.shape[:2]
     base = plane.to_3d(uv.reshape(-1, 2))
     heights = np.arange(-cfg.depth_range_m, cfg.height_range_m + 1e-12, cfg.step_m)
+    max_r2 = _max_radius2(cam)
     patches = [cfg.patch_m] + ([cfg.refine_patch_m] if cfg.refine_patch_m is not None else [])
     ks = [max(3, odd_px(p / raster_m)) for p in patches]  # in raster cells
-    scores = _scores(cam, ref, other, plane, base, heights, (H, W), ks, _max_radius2(cam))
+    if cfg.align_max_m > 0:
+        face = np.ones((H, W), bool) if face is None else face
+        shift = residual_shift_m(cam, ref, other, plane, base, face, raster_m, max_r2, cfg.align_max_m)
+        base = (base, base + shift[0] * plane.e1 + shift[1] * plane.e2)
+    scores = _scores(cam, ref, other, plane, base, heights, (H, W), ks, max_r2)
     h, top = _best(scores[0], heights, cfg.step_m, cfg.min_score)
     if len(scores) == 1 or not np.isfinite(h).any():
         return h, top
@@ -115,14 +122,65 @@ def sweep_heights(
     return np.where(take, h_fine, h), np.where(take, top_fine, top)
 
 
+def residual_shift_m(
+    cam: CameraCalibration,
+    ref: SweepView,
+    other: SweepView,
+    plane: PlaneFrame,
+    base: np.ndarray,
+    face: np.ndarray | None,
+    raster_m: float,
+    max_r2: float,
+    max_m: float,
+    iterations: int = 3,
+) -> np.ndarray:
+    """(2,) shift (m, along the plane's e1, e2) of `other`'s sampling that aligns its image of the
+    plane with `ref`'s across the baseline, by phase correlation of both views sampled on the
+    plane's raster on the `face` cells ((H, W) bool; the region's relief has its own parallax),
+    re-estimated after each shift. The
+    two views' relative pose error moves the whole raster; across the epipolar line no height can
+    undo that, and the sweep would find nothing (along it, a shift is a height: left to the sweep).
+    Zero where the views overlap too little, or the shift found is larger than `max_m` or under a
+    quarter of a raster cell."""
+    shape = face.shape
+    a = _sample(cam, ref, base, shape, max_r2)
+    if (np.isfinite(a) & face).sum() < 0.25 * face.size or min(shape) < 8:
+        return np.zeros(2)
+    d = other.centre_world - ref.centre_world
+    along = np.array([d @ plane.e1, d @ plane.e2])
+    along = along / np.linalg.norm(along) if np.linalg.norm(along) > 1e-6 else np.zeros(2)
+    window = cv2.createHanningWindow(shape[::-1], cv2.CV_64F)
+    shift = np.zeros(2)
+    for _ in range(iterations):
+        b = _sample(cam, other, base + shift[0] * plane.e1 + shift[1] * plane.e2, shape, max_r2)
+        both = np.isfinite(a) & np.isfinite(b) & face
+        if both.sum() < 0.25 * face.size:
+            return np.zeros(2)
+        a0 = np.where(both, a - a[both].mean(), 0.0).astype(np.float64)
+        b0 = np.where(both, b - b[both].mean(), 0.0).astype(np.float64)
+        (dx, dy), _ = cv2.phaseCorrelate(a0, b0, window)  # b(x) = a(x - d): sample b at x + d
+        step = np.array([dx, dy]) * raster_m
+        step -= (step @ along) * along
+        shift += step
+        if np.linalg.norm(shift) > max_m:
+            return np.zeros(2)
+        if np.linalg.norm(step) < 0.05 * raster_m:
+            break
+    # below a quarter cell the estimate is at its own bias (0.5 mm of a true 0 on the synthetic
+    # cavity), and so small an offset costs the 30 mm patches nothing
+    return shift if np.linalg.norm(shift) >= 0.25 * raster_m else np.zeros(2)
+
+
 def _scores(cam, ref, other, plane, base, heights, shape, ks: list[int], max_r2: float) -> list[np.ndarray]:
     """Per patch size k in `ks`, the ZNCC (len(heights), H, W) of the two views' k x k patches
-    around the raster points `base` (H*W, 3, world) moved by each height along the plane's normal;
-    each height's two images are sampled once for all sizes."""
+    around the raster points `base` (H*W, 3, world; or a pair: the points sampled in `ref`, those
+    in `other`) moved by each height along the plane's normal; each height's two images are
+    sampled once for all sizes."""
+    base_ref, base_other = base if isinstance(base, tuple) else (base, base)
     scores = [np.full((len(heights), *shape), np.nan, np.float32) for _ in ks]
     for i, h in enumerate(heights):
-        X = base + h * plane.normal
-        a, b = _sample(cam, ref, X, shape, max_r2), _sample(cam, other, X, shape, max_r2)
+        a = _sample(cam, ref, base_ref + h * plane.normal, shape, max_r2)
+        b = _sample(cam, other, base_other + h * plane.normal, shape, max_r2)
         for stack, k in zip(scores, ks, strict=True):
             stack[i] = _zncc(a, b, k)
     return scores
@@ -172,6 +230,18 @@ def pick_pairs(centres_world: np.ndarray, cfg: SweepConfig) -> list[tuple[int, i
     return out
 
 
+def layers_agree(depth_m: np.ndarray, cfg: ReliefConfig) -> bool:
+    """Whether the view pairs' mean depths over a region (m, NaN: not seen) agree: at least
+    `cfg.min_views` of them, spread (standard deviation) within `cfg.sweep.agree_rel` of their
+    median plus `cfg.sweep.agree_abs_m`. Pairs whose poses are locally wrong by more than the spall
+    sweep the flat surface beside it, and a few such pairs outvote the right ones; stereo's depth
+    does not depend on the trajectory."""
+    d = depth_m[np.isfinite(depth_m)]
+    if len(d) < cfg.min_views:
+        return False
+    return float(np.std(d)) <= cfg.sweep.agree_rel * abs(float(np.median(d))) + cfg.sweep.agree_abs_m
+
+
 def sweep_reliefs(
     regions: list[tuple[str, PlaneFrame, np.ndarray, list[int]]],
     view_of: Callable[[int], SweepView | None],
@@ -189,8 +259,9 @@ def sweep_reliefs(
     is unusable; `on_region()` after each region).
 
     `extents`: per region, a measurement of the same raster (the stereo layers') whose extent is
-    kept: stereo outlines a cavity sharply where it resolves it, the sweep measures its depth. The
-    other regions take the sweep's own extent."""
+    kept: stereo outlines a cavity sharply where it resolves it, the sweep measures its depth where
+    its pairs agree (`layers_agree`; otherwise no measurement: the stereo one stands). The other
+    regions take the sweep's own extent."""
     if segmented and segment_iou is None:
         raise ValueError("segmented regions need a segment_iou")
     out = {}
@@ -198,16 +269,19 @@ def sweep_reliefs(
     for rid, plane, uv, views in regions:
         acc = ReliefAccumulator(plane, uv, cell_m, layer_cfg, cfg.sweep.edge_fraction)
         grid = acc.raster_uv()
+        face = acc.dist_m >= cfg.ring_inner_m  # the surface around the region's cells
         loaded = [sv for sv in (view_of(int(v)) for v in views[: cfg.views]) if sv is not None]
         if len(loaded) >= 2:
             centres = np.array([sv.centre_world for sv in loaded])
             for a, b in pick_pairs(centres, cfg.sweep):
-                h, _ = sweep_heights(cam, loaded[a], loaded[b], plane, grid, cfg.raster_m, cfg.sweep)
+                h, _ = sweep_heights(cam, loaded[a], loaded[b], plane, grid, cfg.raster_m, cfg.sweep, face)
                 ok = np.isfinite(h)
                 acc.add_view(plane.to_3d(grid[ok]) + h[ok][:, None] * plane.normal)
         given = (extents or {}).get(rid)
         if given is not None and given.extent is not None:
             m = acc.measure_within(given.extent, given.extent_from_depth)
+            if m is not None and not layers_agree(acc.layer_depths_m(given.extent), cfg):
+                m = None  # the stereo measurement stands
         else:
             m = acc.measure(segment_iou if rid in segmented else None)
         if m is not None:

@@ -145,3 +145,62 @@ def test_refinement_with_a_smaller_patch_sharpens_the_cavity_wall(texture):
     assert np.isfinite(fine[rim]).mean() >= np.isfinite(coarse[rim]).mean()
     floor = r < RADIUS_M - 0.02
     assert np.nanmedian(fine[floor]) == pytest.approx(-DEPTH_M, abs=0.002)
+
+
+def test_alignment_keeps_the_sweep_working_with_a_relative_pose_error(texture):
+    res = 0.004
+    a, b, plane, uv = _pair_over_the_cavity(texture, 0.12, res)
+    r = np.hypot(uv[..., 0], uv[..., 1])
+    floor = r < RADIUS_M - 0.02
+    face = (r > RADIUS_M + 0.03) & (np.abs(uv).max(axis=-1) < 0.1)
+    T = b.T_world_cam.copy()
+    T[1, 3] += 0.01  # the pair's relative pose 1 cm off across the baseline (a trajectory error)
+    wrong = SweepView(b.image, T)
+    h_raw, _ = sweep_heights(CAM, a, wrong, plane, uv, res, SweepConfig())
+    assert np.isfinite(h_raw[face]).mean() < 0.1  # across the epipolar line no height matches
+    aligned = SweepConfig(align_max_m=0.05)
+    h, _ = sweep_heights(CAM, a, wrong, plane, uv, res, aligned)
+    assert np.isfinite(h[floor]).mean() > 0.9 and np.isfinite(h[face]).mean() > 0.9
+    # the relief's levelling removes the offset the error leaves; the depth below the face is right
+    assert np.nanmedian(h[floor]) - np.nanmedian(h[face]) == pytest.approx(-DEPTH_M, abs=0.002)
+    # with the right pose the alignment changes nothing
+    h_true, _ = sweep_heights(CAM, a, b, plane, uv, res, aligned)
+    assert abs(np.nanmedian(h_true[face])) < 0.001
+    assert np.nanmedian(h_true[floor]) == pytest.approx(-DEPTH_M, abs=0.002)
+
+
+@pytest.mark.parametrize("wrong_below_x", [-1.0, 0.15])
+def test_pairs_that_disagree_leave_the_depth_to_stereo(texture, wrong_below_x):
+    """Views whose poses are wrong by more than the spall (a locally wrong trajectory) sweep the flat
+    wall beside it: they agree with each other and read it flat, outvoting the right pairs."""
+    xs = np.arange(-0.4, 0.41, 0.1)
+    views = []
+    for k, x in enumerate(xs):
+        centre = np.array([x, 0.01 * k, STANDOFF_M])
+        if x < wrong_below_x:  # the view saw the wall 0.25 m beside where its pose says
+            seen = _render(texture, centre + np.array([0.0, 0.25, 0.0]))
+            T = seen.T_world_cam.copy()
+            T[1, 3] -= 0.25
+            views.append(SweepView(seen.image, T))
+        else:
+            views.append(_render(texture, centre))
+    plane = plane_of(np.array([0.0, 0.0, 1.0]), np.zeros(3))
+    g = np.arange(-0.06, 0.061, 0.01)
+    cells = np.array([(x, y) for x in g for y in g if np.hypot(x, y) < RADIUS_M - 0.01])
+    region = [("s1", plane, cells, list(np.argsort(np.abs(xs))))]
+    disc = (
+        np.linalg.norm(ReliefAccumulator(plane, cells, 0.01, ReliefConfig()).raster_uv(), axis=-1) < RADIUS_M
+    )
+    stereo = ReliefMeasurement(0.0, 0.0, 0.0, 0.0, 0, np.zeros((0, 2)), np.zeros(2), 1.0, True, disc)
+
+    def swept(sweep: SweepConfig):
+        cfg = ReliefConfig(sweep=sweep)
+        return sweep_reliefs(region, lambda i: views[i], CAM, cfg, 0.01, extents={"s1": stereo}).get("s1")
+
+    checked, unchecked = swept(SweepConfig()), swept(SweepConfig(agree_rel=1e6))
+    if wrong_below_x < -0.5:  # all poses right: the pairs agree on the depth
+        assert checked.views >= 4
+        assert checked.mean_depth_m == pytest.approx(DEPTH_M, rel=0.2)
+    else:  # the wrong pairs outvote the right ones: the sweep reads the spall flat
+        assert unchecked.views >= 3 and unchecked.mean_depth_m < 0.2 * DEPTH_M
+        assert checked is None  # the pairs disagree: no figure, stereo's stands
