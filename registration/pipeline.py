@@ -343,7 +343,7 @@ def _relief(
             extents=got,
         )
         for rid in got.keys() - swept.keys():
-            log.info("spall %s: no plane-sweep relief (too few view pairs matched); stereo's kept", rid)
+            log.info("spall %s: no plane-sweep depth (too few view pairs, or they disagree); stereo's", rid)
         got = {**got, **swept}
     for d in spalls:
         r = got.get(d.id)

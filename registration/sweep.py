@@ -128,7 +128,7 @@ def residual_shift_m(
     other: SweepView,
     plane: PlaneFrame,
     base: np.ndarray,
-    face: np.ndarray | None,
+    face: np.ndarray,
     raster_m: float,
     max_r2: float,
     max_m: float,
@@ -137,9 +137,9 @@ def residual_shift_m(
     """(2,) shift (m, along the plane's e1, e2) of `other`'s sampling that aligns its image of the
     plane with `ref`'s across the baseline, by phase correlation of both views sampled on the
     plane's raster on the `face` cells ((H, W) bool; the region's relief has its own parallax),
-    re-estimated after each shift. The
-    two views' relative pose error moves the whole raster; across the epipolar line no height can
-    undo that, and the sweep would find nothing (along it, a shift is a height: left to the sweep).
+    re-estimated after each shift. The two views' relative pose error moves the whole raster;
+    across the epipolar line no height can undo that, and the sweep would find nothing (along it,
+    a shift is a height: left to the sweep).
     Zero where the views overlap too little, or the shift found is larger than `max_m` or under a
     quarter of a raster cell."""
     shape = face.shape
