@@ -156,8 +156,8 @@ class SweepConfig(_Model):
     refine_range_m: float = Field(0.036, gt=0.0)
     # the other view's sampling shifted on the plane to align it with the reference view (phase
     # correlation; the pair's relative pose error), by at most this (0: not aligned). Off: on a
-    # flown demo it helped (max depth 22 -> 13%), on oracle seed 1 it hurt (4 -> 13%; the face
-    # around the region has relief of its own); bench/registration.py's relief-aligned
+    # flown demo it helped (max depth 22 -> 13%), on oracle seed 1 it hurt (4 -> 13%; likely the
+    # relief on the face around the region); bench/registration.py's relief-aligned
     align_max_m: float = Field(0.0, ge=0.0)
     # where the stereo layers outline the region, the sweep's depth is used only if its pairs'
     # mean depths over it spread (std) within agree_rel of their median + agree_abs_m (otherwise
