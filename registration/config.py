@@ -197,6 +197,9 @@ class ReliefConfig(_Model):
     hole_fill_px: int = Field(2, ge=0)
     close_px: int = Field(1, ge=0)  # morphological closing of the extent
     max_depth_percentile: float = Field(99.0, gt=0.0, le=100.0)
+    # a cavity segmented in the images keeps its cells as its area; its volume also takes the
+    # depression within this distance of them (the layers' blur spreads the depth past the outline)
+    volume_margin_m: float = Field(0.01, ge=0.0)
     # Stereo settings of the measurement views (None: the map's); the depth is finer here than
     # the map needs: smaller blocks and weaker smoothing keep shallow relief.
     stereo: StereoConfig | None = None

@@ -352,9 +352,10 @@ def _relief(
             continue
         d.max_depth_m, d.mean_depth_m = r.max_depth_m, r.mean_depth_m
         d.depth_source = "groundtruth" if cfg.depth.source == "groundtruth" else r.depth_source
-        # a segmented cavity keeps its outline and area; the views give its depth
+        # a segmented cavity keeps its outline and area; the views give its depth and volume
         if not r.extent_from_depth:
-            d.volume_m3 = r.mean_depth_m * d.area_m2
+            d.volume_m3 = r.volume_m3
+            d.mean_depth_m = r.volume_m3 / max(d.area_m2, 1e-12)
             continue
         plane = plane_of(d.normal_world, d.centroid_world)
         d.area_m2, d.volume_m3 = r.area_m2, r.volume_m3

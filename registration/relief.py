@@ -38,6 +38,9 @@ class ReliefMeasurement:
     extent_from_depth: bool = True  # False: the extent is the region's segmented cells
     extent: np.ndarray | None = field(default=None, repr=False)  # (H, W) the extent on the raster
     depth_source: str = "stereo"  # what the layers were: "stereo" (or ground-truth) depth, or "sweep"
+    # (H, W) where the volume was integrated when that is more than the extent (a segmented
+    # cavity's cells and the depression just around them); None: the extent
+    volume_extent: np.ndarray | None = field(default=None, repr=False)
 
 
 class ReliefAccumulator:
@@ -211,18 +214,31 @@ class ReliefAccumulator:
                 if inter / max(union, 1.0) >= segment_iou:
                     return self._figures(*got)
             depth = -_fill_holes(h, np.isfinite(h), c.hole_fill_px)
-            m = self._figures(self.footprint, np.clip(np.nan_to_num(depth, nan=0.0), 0.0, None), count)
+            depth = np.nan_to_num(depth, nan=0.0)
+            m = self._figures(self.footprint, depth, count, self._volume_extent(got))
             m.extent_from_depth = False
             return m
         return None if got is None else self._figures(*got)
 
-    def measure_within(self, extent: np.ndarray, from_depth: bool = True) -> ReliefMeasurement | None:
+    def _volume_extent(self, got: tuple[np.ndarray, np.ndarray, np.ndarray] | None) -> np.ndarray:
+        """A segmented cavity's cells and the depression found in depth within
+        `cfg.volume_margin_m` of them: the layers' blur (correlation windows, smoothing) spreads
+        the cavity's depth past its outline, and the depth there is still the cavity's volume."""
+        if got is None or self.cfg.volume_margin_m <= 0:
+            return self.footprint
+        return self.footprint | (got[0] & (self.dist_m <= self.cfg.volume_margin_m))
+
+    def measure_within(
+        self, extent: np.ndarray, from_depth: bool = True, volume_extent: np.ndarray | None = None
+    ) -> ReliefMeasurement | None:
         """Depth and volume over a given extent (a mask of this raster, e.g. found with other
-        layers), the layers levelled on the ring around it; None if too few views."""
+        layers; the volume over `volume_extent` when given), the layers levelled on the ring
+        around both; None if too few views."""
         if self.views < self.cfg.min_views or extent.shape != self.shape or not extent.any():
             return None
-        h, count = self.height_m(self._ring_around(extent))
-        m = self._figures(extent, np.clip(self._depth_below(h), 0.0, None), count)
+        both = extent if volume_extent is None else extent | volume_extent
+        h, count = self.height_m(self._ring_around(both))
+        m = self._figures(extent, self._depth_below(h), count, volume_extent)
         m.extent_from_depth = from_depth
         return m
 
@@ -259,11 +275,16 @@ class ReliefAccumulator:
             got = self._extent(h)
         return None if got is None else (got[0], got[1], count)
 
-    def _figures(self, extent: np.ndarray, d: np.ndarray, count: np.ndarray) -> ReliefMeasurement:
+    def _figures(
+        self, extent: np.ndarray, d: np.ndarray, count: np.ndarray, volume_extent: np.ndarray | None = None
+    ) -> ReliefMeasurement:
+        """Area and depths over `extent`, the volume over `volume_extent` (default: the extent).
+        `d`: depth below the plane (m, signed: the noise of flat cells sums to about nothing)."""
         c = self.cfg
         cell = c.raster_m**2
         area = float(extent.sum()) * cell
-        vol = float(d[extent].sum()) * cell
+        vol = max(float(d[extent if volume_extent is None else volume_extent].sum()) * cell, 0.0)
+        d = np.clip(d, 0.0, None)
         ys, xs = np.nonzero(extent)
         w = d[extent] + 1e-9
         centroid = self.lo + np.array([np.average(xs, weights=w), np.average(ys, weights=w)]) * c.raster_m
@@ -279,6 +300,7 @@ class ReliefAccumulator:
             centroid_uv=centroid,
             coverage=float(np.mean(count[extent] >= c.min_views_per_cell)),
             extent=extent,
+            volume_extent=volume_extent,
         )
 
 

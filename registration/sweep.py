@@ -279,7 +279,7 @@ def sweep_reliefs(
                 acc.add_view(plane.to_3d(grid[ok]) + h[ok][:, None] * plane.normal)
         given = (extents or {}).get(rid)
         if given is not None and given.extent is not None:
-            m = acc.measure_within(given.extent, given.extent_from_depth)
+            m = acc.measure_within(given.extent, given.extent_from_depth, given.volume_extent)
             if m is not None and not layers_agree(acc.layer_depths_m(given.extent), cfg):
                 m = None  # the stereo measurement stands
         else:
