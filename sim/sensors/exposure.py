@@ -39,11 +39,15 @@ class SensorResponse:
         one image or a list of images."""
         if self.config.auto and not self._primed:
             parts = radiance if isinstance(radiance, list) else [radiance]
-            mean = float(np.mean(np.concatenate([np.ravel(r) for r in parts])))
+            r = np.concatenate([np.ravel(r) for r in parts])
+            r = r[np.isfinite(r)]  # one bad pixel must not set the exposure of the whole flight
+            mean = float(np.mean(r)) if len(r) else 0.0
             self._set_total(self.config.target_dn / max(mean, 1e-6))
         self._primed = True
 
     def _set_total(self, scale: float) -> None:
+        if not math.isfinite(scale):
+            return  # keep the current exposure
         c = self.config
         t = scale / c.dn_per_radiance_s
         lo, hi = c.exposure_s

@@ -100,7 +100,7 @@ class SurfaceShader:
         for _attempt in range(3):
             need_tile = np.zeros(len(atlas.baked), dtype=np.bool_)
             need_lm = np.zeros(len(self.lm_offset), dtype=np.bool_)
-            lm = (self.lm_offset, self.lm_w, self.lm_h, self.lm_scale, self.lm_data)
+            lm = self.lightmaps()
             missing = _shade_pixels(
                 lo, hi, t_hit, prim, dirs_cam, pixel_angle_rad, z_per_t, R, u_cam, v_cam,
                 self.tri_face, self.tri_normal, self.inv_texel, self.axis_u, self.axis_v,
@@ -117,6 +117,19 @@ class SurfaceShader:
                 self._add_lightmap(int(f))
         raise RuntimeError("shading: texture tiles or lightmaps stayed missing after baking them")
 
+    def lightmaps(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """A consistent snapshot of the packed lightmaps (offsets, widths, heights, scales, data):
+        the shading pass reads it without the GIL while another thread may append a lightmap, and
+        an offset seen without its data would read past the end of the array."""
+        with self._lm_lock:
+            return (
+                self.lm_offset.copy(),
+                self.lm_w.copy(),
+                self.lm_h.copy(),
+                self.lm_scale.copy(),
+                self.lm_data,
+            )
+
     # ------------------------------------------------------------ internals
     def _add_lightmap(self, f: int) -> None:
         """Compute face f's lightmap (ray cast, cached by the world) and append it to the packed data."""
@@ -129,7 +142,7 @@ class SurfaceShader:
             data = np.concatenate([self.lm_data, irr.ravel()])
             self.lm_w[f], self.lm_h[f] = w, h
             self.lm_scale[f] = self.world.looks[f].texel_m / lm.texel_m
-            self.lm_data = data  # readers keep the old array until their next call
+            self.lm_data = data  # readers keep their snapshot (`lightmaps`) until their next call
             self.lm_offset[f] = len(data) - irr.size
 
 

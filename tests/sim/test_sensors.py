@@ -457,3 +457,43 @@ def test_planar_surfaces_of_the_bridge(world):
         f = world.faces[sp.face]
         c = f.to_world(np.array(sp.center_uv_m[0]), np.array(sp.center_uv_m[1]), 0.002)
         assert np.any(np.all((lo <= c + 1e-9) & (c - 1e-9 <= hi), axis=1)), sp.id
+
+
+def test_a_lightmap_snapshot_never_sees_an_offset_without_its_data(world):
+    """The shading pass reads the packed lightmaps without the GIL while another thread may append
+    one: a snapshot taken before an append keeps that face unlit (it is baked on the next
+    attempt), and every offset a snapshot shows lies inside its own data."""
+    from sim.sensors.shading import SurfaceShader
+
+    shader = SurfaceShader(world)
+    lit = [f for f in range(len(shader.separate_light)) if shader.separate_light[f]][:2]
+    assert len(lit) == 2
+    shader._add_lightmap(lit[0])
+    before = shader.lightmaps()
+    shader._add_lightmap(lit[1])
+    after = shader.lightmaps()
+    assert before[0][lit[1]] == -1 and after[0][lit[1]] >= 0
+    for off, w, h, _, data in (before, after):
+        for f in np.nonzero(off >= 0)[0]:
+            assert off[f] + w[f] * h[f] <= len(data)
+
+
+def test_a_bad_pixel_in_the_first_frame_does_not_set_the_exposure(world):
+    """Auto-exposure primes on the first frame's mean radiance: a NaN or infinite pixel there
+    must not leave every later image black."""
+    from sim.sensors.camera import ExposureConfig
+    from sim.sensors.exposure import SensorResponse
+
+    rng = np.random.default_rng(0)
+    rad = rng.uniform(0.5, 1.5, (48, 64)).astype(np.float32)
+    good = SensorResponse(ExposureConfig(), seed=1)
+    good.prime(rad)
+    bad = rad.copy()
+    bad[3, 4], bad[10, 11] = np.nan, np.inf
+    r = SensorResponse(ExposureConfig(), seed=1)
+    r.prime([bad])
+    assert np.isfinite(r.scale) and r.scale == pytest.approx(good.scale, rel=1e-3)
+    img = r.to_dn(rad, np.ones_like(rad))
+    assert 20 < img.mean() < 230
+    r.update(float("nan"))  # a metering step that went wrong keeps the exposure
+    assert r.scale == pytest.approx(good.scale, rel=1e-3)
