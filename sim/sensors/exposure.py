@@ -39,9 +39,9 @@ class SensorResponse:
         one image or a list of images."""
         if self.config.auto and not self._primed:
             parts = radiance if isinstance(radiance, list) else [radiance]
-            r = np.concatenate([np.ravel(r) for r in parts])
-            r = r[np.isfinite(r)]  # one bad pixel must not set the exposure of the whole flight
-            mean = float(np.mean(r)) if len(r) else 0.0
+            rad = np.concatenate([np.ravel(p) for p in parts])
+            rad = rad[np.isfinite(rad)]  # one bad pixel must not set the exposure of the whole flight
+            mean = float(np.mean(rad)) if len(rad) else 0.0
             self._set_total(self.config.target_dn / max(mean, 1e-6))
         self._primed = True
 

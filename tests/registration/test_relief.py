@@ -44,7 +44,7 @@ def test_a_segmented_cavity_keeps_its_area_and_its_blurred_volume(margin_m):
     assert m.mean_depth_m == pytest.approx(m.volume_m3 / m.area_m2)
     if margin_m == 0.0:  # the blur's share outside the outline is lost
         assert m.volume_m3 < 0.92 * true_m3, m.volume_m3 / true_m3
-        assert m.volume_extent is acc.footprint or np.array_equal(m.volume_extent, acc.footprint)
+        assert np.array_equal(m.volume_extent, acc.footprint)
     else:
         assert m.volume_m3 == pytest.approx(true_m3, rel=0.04), m.volume_m3 / true_m3
         assert m.volume_extent.sum() > acc.footprint.sum()
