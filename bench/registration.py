@@ -51,7 +51,9 @@ _spec.loader.exec_module(_scans)
 # default's settings; its peak test now also asks for both neighbouring levels sampled);
 # "relief-unchecked": the sweep's depth kept where its view pairs disagree (`sweep.layers_agree`;
 # the previous default); "relief-aligned": each pair aligned across its baseline first
-# (`sweep.residual_shift_m`); "relief-stereo": the relief from each view's stereo depth)
+# (`sweep.residual_shift_m`); "relief-stereo": the relief from each view's stereo depth;
+# with --detections, "relief-cells": a segmented cavity's cells stay its extent (not grown over
+# the depression around them; the previous default))
 ORACLE_CONFIGS = (
     "gt",
     "stereo",
@@ -61,7 +63,7 @@ ORACLE_CONFIGS = (
     "relief-aligned",
     "relief-stereo",
 )
-CONFIGS = (*ORACLE_CONFIGS, "plain-vote")
+CONFIGS = (*ORACLE_CONFIGS, "relief-cells", "plain-vote")
 
 
 def map_rms_m(result, world, T_true_world: np.ndarray | None) -> float:
@@ -90,6 +92,8 @@ def config(name: str, frame_step: int = 1):
         cfg.relief.sweep.smooth_px = 5
     if name == "relief-unchecked":
         cfg.relief.sweep.agree_rel = 1e6
+    if name == "relief-cells":
+        cfg.relief.segment_grow_fraction = 0.0
     if name == "relief-aligned":
         cfg.relief.sweep.align_max_m = 0.05
     if name == "plain-vote":

@@ -200,6 +200,14 @@ class ReliefConfig(_Model):
     # a cavity segmented in the images keeps its cells as its area; its volume also takes the
     # depression within this distance of them (the layers' blur spreads the depth past the outline)
     volume_margin_m: float = Field(0.01, ge=0.0)
+    # ... unless the depression around its cells is deep enough to outline it: the cells grown out
+    # to where the depth falls to this share of theirs (0: off), no farther from them than
+    # `segment_grow_depths` times their depth (a wall's run at 45 degrees), if that is at most
+    # `segment_grow_max` times their area (relief.ReliefAccumulator._grown_segment; the segmented
+    # cavities of earlier flown demos were 1.15-1.6x small, one 6.7x)
+    segment_grow_fraction: float = Field(0.5, ge=0.0, lt=1.0)
+    segment_grow_max: float = Field(2.0, ge=1.0)
+    segment_grow_depths: float = Field(1.0, ge=0.0)
     # Stereo settings of the measurement views (None: the map's); the depth is finer here than
     # the map needs: smaller blocks and weaker smoothing keep shallow relief.
     stereo: StereoConfig | None = None

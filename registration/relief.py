@@ -200,8 +200,9 @@ class ReliefAccumulator:
         `segment_iou` (not None): the region's cells are a cavity segmented in the images. The
         depression found in depth is kept when it agrees with them (intersection over union >=
         `segment_iou`: a spall deep enough for stereo, outlined on the finer raster); otherwise the
-        cells are the extent and only the depth below the ring's plane is measured over them
-        (`extent_from_depth` False)."""
+        cells are grown over the depression around them where it is deep enough
+        (`_grown_segment`), or else are the extent and only the depth below the ring's plane is
+        measured over them (`extent_from_depth` False; None if they lie above that plane)."""
         c = self.cfg
         if self.views < c.min_views:
             return None
@@ -213,34 +214,78 @@ class ReliefAccumulator:
                 union = float((got[0] | self.footprint).sum())
                 if inter / max(union, 1.0) >= segment_iou:
                     return self._figures(*got)
+                grown = self._grown_segment(got[1])
+                if grown is not None:
+                    m = self.measure_within(grown, True, self._volume_extent(got, grown))
+                    if m is not None:
+                        return m
             depth = -_fill_holes(h, np.isfinite(h), c.hole_fill_px)
             depth = np.nan_to_num(depth, nan=0.0)
+            if self._above_plane(self.footprint, depth):
+                return None
             m = self._figures(self.footprint, depth, count, self._volume_extent(got))
             m.extent_from_depth = False
             return m
         return None if got is None else self._figures(*got)
 
-    def _volume_extent(self, got: tuple[np.ndarray, np.ndarray, np.ndarray] | None) -> np.ndarray:
-        """A segmented cavity's cells and the depression found in depth within
-        `cfg.volume_margin_m` of them: the layers' blur (correlation windows, smoothing) spreads
+    def _grown_segment(self, depth: np.ndarray) -> np.ndarray | None:
+        """A segmented cavity's cells grown over the depression around them out to where its depth
+        falls to `cfg.segment_grow_fraction` of the cells' depth (90th percentile) and at most
+        `cfg.segment_grow_depths` times that depth away from them, or None (off, too shallow to
+        tell, or grown past `cfg.segment_grow_max` times the cells' area).
+
+        The images segment a cavity's dark core (its lit walls and rim read as concrete), and the
+        layers' depth is blurred past its wall (correlation windows, smoothing), so neither outline
+        is the cavity's: a blurred wall crosses half its depth where the wall is, and a wall of
+        broken concrete (45 degrees or steeper) runs out no farther than the cavity is deep.
+        `depth`: below the plane levelled outside the depression (m, >= 0)."""
+        c = self.cfg
+        if c.segment_grow_fraction <= 0:
+            return None
+        core_m = float(np.percentile(depth[self.footprint], 90))
+        edge_m = c.segment_grow_fraction * core_m
+        if edge_m <= c.floor_m:
+            return None
+        deep = self._connected((depth >= edge_m) & (self.dist_m <= c.segment_grow_depths * core_m))
+        if deep is None:
+            return None
+        grown = _close(deep | self.footprint, c.close_px)
+        return grown if grown.sum() <= c.segment_grow_max * self.footprint.sum() else None
+
+    def _volume_extent(
+        self, got: tuple[np.ndarray, np.ndarray, np.ndarray] | None, extent: np.ndarray | None = None
+    ) -> np.ndarray:
+        """A segmented cavity's extent (default: its cells) and the depression found in depth within
+        `cfg.volume_margin_m` of it: the layers' blur (correlation windows, smoothing) spreads
         the cavity's depth past its outline, and the depth there is still the cavity's volume."""
+        extent = self.footprint if extent is None else extent
         if got is None or self.cfg.volume_margin_m <= 0:
-            return self.footprint
-        return self.footprint | (got[0] & (self.dist_m <= self.cfg.volume_margin_m))
+            return extent
+        dist_m = cv2.distanceTransform((~extent).astype(np.uint8), cv2.DIST_L2, 5) * self.cfg.raster_m
+        return extent | (got[0] & (dist_m <= self.cfg.volume_margin_m))
 
     def measure_within(
         self, extent: np.ndarray, from_depth: bool = True, volume_extent: np.ndarray | None = None
     ) -> ReliefMeasurement | None:
         """Depth and volume over a given extent (a mask of this raster, e.g. found with other
         layers; the volume over `volume_extent` when given), the layers levelled on the ring
-        around both; None if too few views."""
+        around both; None if too few views or the extent lies above that plane."""
         if self.views < self.cfg.min_views or extent.shape != self.shape or not extent.any():
             return None
         both = extent if volume_extent is None else extent | volume_extent
         h, count = self.height_m(self._ring_around(both))
-        m = self._figures(extent, self._depth_below(h), count, volume_extent)
+        depth = self._depth_below(h)
+        if self._above_plane(extent, depth):
+            return None
+        m = self._figures(extent, depth, count, volume_extent)
         m.extent_from_depth = from_depth
         return m
+
+    def _above_plane(self, extent: np.ndarray, depth: np.ndarray) -> bool:
+        """Whether most of the extent lies above its reference plane (median depth below the plane
+        under -`cfg.floor_m`): the ring is not the surface around a cavity (a corner, the ground at
+        a pier's foot), and the layers measure no spall there."""
+        return float(np.median(depth[extent])) < -self.cfg.floor_m
 
     def layer_depths_m(self, extent: np.ndarray, min_seen: float = 0.3) -> np.ndarray:
         """Each layer's mean depth (m) below its own plane through the ring around `extent` (a mask

@@ -31,7 +31,7 @@ def test_a_segmented_cavity_keeps_its_area_and_its_blurred_volume(margin_m):
     # the region's 1 cm cells inside the cavity's outline (as the images segment it)
     g = np.arange(-0.06, 0.061, 0.01)
     cells = np.array([(x, y) for x in g for y in g if np.hypot(x, y) < RADIUS_M - 0.005])
-    cfg = ReliefConfig(volume_margin_m=margin_m)
+    cfg = ReliefConfig(volume_margin_m=margin_m, segment_grow_fraction=0.0)  # the cells stay the extent
     acc = ReliefAccumulator(plane, cells, 0.01, cfg)
     _layers(acc, 5, np.random.default_rng(0))
     # IoU 1.0: the blurred depression never matches the cells exactly, so the cells are the extent
@@ -52,3 +52,91 @@ def test_a_segmented_cavity_keeps_its_area_and_its_blurred_volume(margin_m):
         w = acc.measure_within(m.extent, False, m.volume_extent)
         assert w.volume_m3 == pytest.approx(m.volume_m3, rel=0.05)
         assert w.area_m2 == pytest.approx(m.area_m2)
+
+
+def _core_cells(radius_m: float) -> np.ndarray:
+    g = np.arange(-0.06, 0.061, 0.01)
+    return np.array([(x, y) for x in g for y in g if np.hypot(x, y) < radius_m])
+
+
+@pytest.mark.parametrize("grow_fraction", [0.0, 0.5])
+def test_a_segmented_core_grows_to_the_cavitys_wall(grow_fraction):
+    """The images segment a cavity's dark core (here 70% of its radius): the depression around the
+    cells outlines the cavity where its blurred depth falls to half the cells' depth."""
+    plane = plane_of(np.array([0.0, 0.0, 1.0]), np.zeros(3))
+    cfg = ReliefConfig(segment_grow_fraction=grow_fraction)
+    acc = ReliefAccumulator(plane, _core_cells(0.7 * RADIUS_M), 0.01, cfg)
+    _layers(acc, 5, np.random.default_rng(1))
+    m = acc.measure(segment_iou=0.7)
+    true_m2 = np.pi * RADIUS_M**2
+    footprint_m2 = acc.footprint.sum() * cfg.raster_m**2
+    assert footprint_m2 < 0.65 * true_m2
+    if grow_fraction == 0.0:  # the cells are the extent: the core's area
+        assert not m.extent_from_depth and m.area_m2 == pytest.approx(footprint_m2)
+    else:
+        assert m.extent_from_depth and m.extent[acc.footprint].all()
+        assert m.area_m2 == pytest.approx(true_m2, rel=0.06), m.area_m2 / true_m2
+        assert m.volume_m3 == pytest.approx(true_m2 * DEPTH_M, rel=0.06), m.volume_m3 / (true_m2 * DEPTH_M)
+        assert m.max_depth_m == pytest.approx(DEPTH_M, rel=0.1)
+
+
+def test_a_core_grows_no_farther_than_the_cavity_is_deep():
+    """A shallow dish (8 mm) blurred wide: its depression reaches far past the cells, the growth
+    stops one cavity depth away from them."""
+    plane = plane_of(np.array([0.0, 0.0, 1.0]), np.zeros(3))
+    cfg = ReliefConfig()
+    acc = ReliefAccumulator(plane, _core_cells(0.6 * RADIUS_M), 0.01, cfg)
+    uv = acc.raster_uv()
+    depth = np.where(np.linalg.norm(uv, axis=-1) < RADIUS_M, 0.008, 0.0).astype(np.float32)
+    depth = cv2.GaussianBlur(depth, (0, 0), 0.012 / cfg.raster_m)
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        h = -depth + rng.normal(0.0, 0.0003, depth.shape)
+        assert acc.add_view(np.column_stack([uv.reshape(-1, 2), h.reshape(-1)]))
+    m = acc.measure(segment_iou=0.7)
+    assert m.extent_from_depth and m.extent.sum() > acc.footprint.sum()
+    core_m = np.percentile(depth[acc.footprint], 90)
+    assert acc.dist_m[m.extent].max() <= core_m + 2 * cfg.raster_m
+
+
+def test_a_core_grown_past_the_limit_keeps_its_cells():
+    """Growth to more than `segment_grow_max` times the cells' area is taken for blur, not for the
+    cavity (a core of 40% of the radius would have to grow 6-fold)."""
+    plane = plane_of(np.array([0.0, 0.0, 1.0]), np.zeros(3))
+    cfg = ReliefConfig()
+    acc = ReliefAccumulator(plane, _core_cells(0.4 * RADIUS_M), 0.01, cfg)
+    _layers(acc, 5, np.random.default_rng(4))
+    m = acc.measure(segment_iou=0.7)
+    assert not m.extent_from_depth
+    assert m.area_m2 == pytest.approx(acc.footprint.sum() * cfg.raster_m**2)
+
+
+def test_cells_on_a_flat_surface_do_not_grow():
+    """Segmented cells where the layers see no depression (a dark stain, or a cavity too shallow
+    for the depth): their depth is noise, and nothing is grown from it."""
+    plane = plane_of(np.array([0.0, 0.0, 1.0]), np.zeros(3))
+    cfg = ReliefConfig()
+    acc = ReliefAccumulator(plane, _core_cells(RADIUS_M), 0.01, cfg)
+    rng = np.random.default_rng(2)
+    uv = acc.raster_uv().reshape(-1, 2)
+    for _ in range(5):
+        assert acc.add_view(np.column_stack([uv, rng.normal(0.0, 0.0005, len(uv))]))
+    m = acc.measure(segment_iou=0.7)
+    assert m is not None and not m.extent_from_depth
+    assert m.area_m2 == pytest.approx(acc.footprint.sum() * cfg.raster_m**2)
+    assert m.max_depth_m < 0.003
+
+
+def test_cells_above_their_plane_measure_no_spall():
+    """Segmented cells on a raised patch (the ring's plane is not the surface around a cavity:
+    the ground at a pier's foot, a corner): the layers give no relief rather than a depth whose
+    volume sums to nothing."""
+    plane = plane_of(np.array([0.0, 0.0, 1.0]), np.zeros(3))
+    acc = ReliefAccumulator(plane, _core_cells(RADIUS_M), 0.01, ReliefConfig())
+    rng = np.random.default_rng(3)
+    uv = acc.raster_uv().reshape(-1, 2)
+    raised = np.where(np.linalg.norm(uv, axis=-1) < RADIUS_M, 0.01, 0.0)
+    for _ in range(5):
+        assert acc.add_view(np.column_stack([uv, raised + rng.normal(0.0, 0.0005, len(uv))]))
+    assert acc.measure(segment_iou=0.7) is None
+    assert acc.measure_within(acc.footprint, False) is None
