@@ -358,7 +358,11 @@ def _relief(
             d.mean_depth_m = r.volume_m3 / max(d.area_m2, 1e-12)
             continue
         plane = plane_of(d.normal_world, d.centroid_world)
-        d.area_m2, d.volume_m3 = r.area_m2, r.volume_m3
+        # segmented cells grown over the depression around them: their area and what was grown
+        d.area_m2 = r.area_m2 if r.grown_m2 is None else d.area_m2 + r.grown_m2
+        d.volume_m3 = r.volume_m3
+        if r.grown_m2 is not None:
+            d.mean_depth_m = r.volume_m3 / max(d.area_m2, 1e-12)
         d.centroid_world = plane.to_3d(r.centroid_uv[None])[0]
         d.outline_world = plane.to_3d(r.outline_uv)
         d.extent_m = max_extent(r.outline_uv)

@@ -41,6 +41,10 @@ class ReliefMeasurement:
     # (H, W) where the volume was integrated when that is more than the extent (a segmented
     # cavity's cells and the depression just around them); None: the extent
     volume_extent: np.ndarray | None = field(default=None, repr=False)
+    # a segmented cavity's cells grown over the depression around them: the raster area added to
+    # theirs (m^2; the raster's discs around the cells cover more than the cells, so the area is
+    # the cells' plus this); None: not grown
+    grown_m2: float | None = None
 
 
 class ReliefAccumulator:
@@ -218,6 +222,7 @@ class ReliefAccumulator:
                 if grown is not None:
                     m = self.measure_within(grown, True, self._volume_extent(got, grown))
                     if m is not None:
+                        m.grown_m2 = float(grown.sum() - self.footprint.sum()) * c.raster_m**2
                         return m
             depth = -_fill_holes(h, np.isfinite(h), c.hole_fill_px)
             depth = np.nan_to_num(depth, nan=0.0)

@@ -282,6 +282,8 @@ def sweep_reliefs(
             m = acc.measure_within(given.extent, given.extent_from_depth, given.volume_extent)
             if m is not None and not layers_agree(acc.layer_depths_m(given.extent), cfg):
                 m = None  # the stereo measurement stands
+            if m is not None:
+                m.grown_m2 = given.grown_m2
         else:
             m = acc.measure(segment_iou if rid in segmented else None)
         if m is not None:

@@ -75,6 +75,7 @@ def test_a_segmented_core_grows_to_the_cavitys_wall(grow_fraction):
         assert not m.extent_from_depth and m.area_m2 == pytest.approx(footprint_m2)
     else:
         assert m.extent_from_depth and m.extent[acc.footprint].all()
+        assert m.grown_m2 == pytest.approx((m.extent.sum() - acc.footprint.sum()) * cfg.raster_m**2)
         assert m.area_m2 == pytest.approx(true_m2, rel=0.06), m.area_m2 / true_m2
         assert m.volume_m3 == pytest.approx(true_m2 * DEPTH_M, rel=0.06), m.volume_m3 / (true_m2 * DEPTH_M)
         assert m.max_depth_m == pytest.approx(DEPTH_M, rel=0.1)
