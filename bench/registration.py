@@ -52,8 +52,8 @@ _spec.loader.exec_module(_scans)
 # "relief-unchecked": the sweep's depth kept where its view pairs disagree (`sweep.layers_agree`;
 # the previous default); "relief-aligned": each pair aligned across its baseline first
 # (`sweep.residual_shift_m`); "relief-stereo": the relief from each view's stereo depth;
-# with --detections, "relief-cells": a segmented cavity's cells stay its extent (not grown over
-# the depression around them; the previous default))
+# with --detections, "relief-grown": a segmented cavity's cells grown over the depression
+# around them (`ReliefConfig.segment_grow_fraction` 0.5; off by default))
 ORACLE_CONFIGS = (
     "gt",
     "stereo",
@@ -63,7 +63,7 @@ ORACLE_CONFIGS = (
     "relief-aligned",
     "relief-stereo",
 )
-CONFIGS = (*ORACLE_CONFIGS, "relief-cells", "plain-vote")
+CONFIGS = (*ORACLE_CONFIGS, "relief-grown", "plain-vote")
 
 
 def map_rms_m(result, world, T_true_world: np.ndarray | None) -> float:
@@ -92,8 +92,8 @@ def config(name: str, frame_step: int = 1):
         cfg.relief.sweep.smooth_px = 5
     if name == "relief-unchecked":
         cfg.relief.sweep.agree_rel = 1e6
-    if name == "relief-cells":
-        cfg.relief.segment_grow_fraction = 0.0
+    if name == "relief-grown":
+        cfg.relief.segment_grow_fraction = 0.5
     if name == "relief-aligned":
         cfg.relief.sweep.align_max_m = 0.05
     if name == "plain-vote":

@@ -204,8 +204,10 @@ class ReliefConfig(_Model):
     # to where the depth falls to this share of theirs (0: off), no farther from them than
     # `segment_grow_depths` times their depth (a wall's run at 45 degrees), if that is at most
     # `segment_grow_max` times their area (relief.ReliefAccumulator._grown_segment; the segmented
-    # cavities of earlier flown demos were 1.15-1.6x small, one 6.7x)
-    segment_grow_fraction: float = Field(0.5, ge=0.0, lt=1.0)
+    # cavities of earlier flown demos were 1.15-1.6x small, one 6.7x). Off: with 0.5 on four
+    # flown demos the area was better on three, worse on one, the volume worse on the two flown
+    # after it was set (README, bench config relief-grown)
+    segment_grow_fraction: float = Field(0.0, ge=0.0, lt=1.0)
     segment_grow_max: float = Field(2.0, ge=1.0)
     segment_grow_depths: float = Field(1.0, ge=0.0)
     # Stereo settings of the measurement views (None: the map's); the depth is finer here than

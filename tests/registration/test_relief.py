@@ -85,7 +85,7 @@ def test_a_core_grows_no_farther_than_the_cavity_is_deep():
     """A shallow dish (8 mm) blurred wide: its depression reaches far past the cells, the growth
     stops one cavity depth away from them."""
     plane = plane_of(np.array([0.0, 0.0, 1.0]), np.zeros(3))
-    cfg = ReliefConfig()
+    cfg = ReliefConfig(segment_grow_fraction=0.5)
     acc = ReliefAccumulator(plane, _core_cells(0.6 * RADIUS_M), 0.01, cfg)
     uv = acc.raster_uv()
     depth = np.where(np.linalg.norm(uv, axis=-1) < RADIUS_M, 0.008, 0.0).astype(np.float32)
@@ -104,7 +104,7 @@ def test_a_core_grown_past_the_limit_keeps_its_cells():
     """Growth to more than `segment_grow_max` times the cells' area is taken for blur, not for the
     cavity (a core of 40% of the radius would have to grow 6-fold)."""
     plane = plane_of(np.array([0.0, 0.0, 1.0]), np.zeros(3))
-    cfg = ReliefConfig()
+    cfg = ReliefConfig(segment_grow_fraction=0.5)
     acc = ReliefAccumulator(plane, _core_cells(0.4 * RADIUS_M), 0.01, cfg)
     _layers(acc, 5, np.random.default_rng(4))
     m = acc.measure(segment_iou=0.7)
@@ -116,7 +116,7 @@ def test_cells_on_a_flat_surface_do_not_grow():
     """Segmented cells where the layers see no depression (a dark stain, or a cavity too shallow
     for the depth): their depth is noise, and nothing is grown from it."""
     plane = plane_of(np.array([0.0, 0.0, 1.0]), np.zeros(3))
-    cfg = ReliefConfig()
+    cfg = ReliefConfig(segment_grow_fraction=0.5)
     acc = ReliefAccumulator(plane, _core_cells(RADIUS_M), 0.01, cfg)
     rng = np.random.default_rng(2)
     uv = acc.raster_uv().reshape(-1, 2)
