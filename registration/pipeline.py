@@ -350,23 +350,18 @@ def _relief(
         if r is None:
             log.info("spall %s: no relief from the views; mesh measurements kept", d.id)
             continue
-        d.max_depth_m, d.mean_depth_m = r.max_depth_m, r.mean_depth_m
+        d.max_depth_m, d.volume_m3 = r.max_depth_m, r.volume_m3
         d.depth_source = "groundtruth" if cfg.depth.source == "groundtruth" else r.depth_source
-        # a segmented cavity keeps its outline and area; the views give its depth and volume
-        if not r.extent_from_depth:
-            d.volume_m3 = r.volume_m3
-            d.mean_depth_m = r.volume_m3 / max(d.area_m2, 1e-12)
-            continue
-        plane = plane_of(d.normal_world, d.centroid_world)
-        # segmented cells grown over the depression around them: their area and what was grown
-        d.area_m2 = r.area_m2 if r.grown_m2 is None else d.area_m2 + r.grown_m2
-        d.volume_m3 = r.volume_m3
-        if r.grown_m2 is not None:
-            d.mean_depth_m = r.volume_m3 / max(d.area_m2, 1e-12)
-        d.centroid_world = plane.to_3d(r.centroid_uv[None])[0]
-        d.outline_world = plane.to_3d(r.outline_uv)
-        d.extent_m = max_extent(r.outline_uv)
-        d.extent_source = "relief"
+        # a segmented cavity keeps its outline and area (the views give its depth and volume),
+        # grown cells their area plus what was grown; any other extent is the relief's
+        if r.extent_from_depth:
+            plane = plane_of(d.normal_world, d.centroid_world)
+            d.area_m2 = r.area_m2 if r.grown_m2 is None else d.area_m2 + r.grown_m2
+            d.centroid_world = plane.to_3d(r.centroid_uv[None])[0]
+            d.outline_world = plane.to_3d(r.outline_uv)
+            d.extent_m = max_extent(r.outline_uv)
+            d.extent_source = "relief"
+        d.mean_depth_m = r.volume_m3 / max(d.area_m2, 1e-12)
     times.relief_s += time.perf_counter() - t0
 
 
