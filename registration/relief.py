@@ -205,8 +205,8 @@ class ReliefAccumulator:
         depression found in depth is kept when it agrees with them (intersection over union >=
         `segment_iou`: a spall deep enough for stereo, outlined on the finer raster); otherwise the
         cells are grown over the depression around them where it is deep enough
-        (`_grown_segment`), or else are the extent and only the depth below the ring's plane is
-        measured over them (`extent_from_depth` False; None if they lie above that plane)."""
+        (`_grown_segment`), or else are the extent and only their depth is measured, as
+        `measure_within` does (`extent_from_depth` False; None if they lie above the ring's plane)."""
         c = self.cfg
         if self.views < c.min_views:
             return None
@@ -224,13 +224,7 @@ class ReliefAccumulator:
                     if m is not None:
                         m.grown_m2 = float(grown.sum() - self.footprint.sum()) * c.raster_m**2
                         return m
-            depth = -_fill_holes(h, np.isfinite(h), c.hole_fill_px)
-            depth = np.nan_to_num(depth, nan=0.0)
-            if self._above_plane(self.footprint, depth):
-                return None
-            m = self._figures(self.footprint, depth, count, self._volume_extent(got))
-            m.extent_from_depth = False
-            return m
+            return self.measure_within(self.footprint, False, self._volume_extent(got))
         return None if got is None else self._figures(*got)
 
     def _grown_segment(self, depth: np.ndarray) -> np.ndarray | None:

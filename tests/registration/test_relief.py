@@ -141,3 +141,24 @@ def test_cells_above_their_plane_measure_no_spall():
         assert acc.add_view(np.column_stack([uv, raised + rng.normal(0.0, 0.0005, len(uv))]))
     assert acc.measure(segment_iou=0.7) is None
     assert acc.measure_within(acc.footprint, False) is None
+
+
+def test_a_segmented_cavitys_depth_is_measured_on_the_smoothed_raster():
+    """Cells kept as the extent take their depth as any given extent does (`measure_within`): on
+    the smoothed raster levelled around them. Three noisy layers (3 mm, as stereo at range): the
+    99th percentile of the unsmoothed cells would read the noise as depth."""
+    plane = plane_of(np.array([0.0, 0.0, 1.0]), np.zeros(3))
+    cfg = ReliefConfig(segment_grow_fraction=0.0)
+    acc = ReliefAccumulator(plane, _core_cells(RADIUS_M - 0.005), 0.01, cfg)
+    uv = acc.raster_uv()
+    depth = np.where(np.linalg.norm(uv, axis=-1) < RADIUS_M, DEPTH_M, 0.0).astype(np.float32)
+    depth = cv2.GaussianBlur(depth, (0, 0), BLUR_M / cfg.raster_m)
+    rng = np.random.default_rng(7)
+    for _ in range(3):
+        h = -depth + rng.normal(0.0, 0.003, depth.shape)
+        assert acc.add_view(np.column_stack([uv.reshape(-1, 2), h.reshape(-1)]))
+    m = acc.measure(segment_iou=1.0)
+    assert m is not None and not m.extent_from_depth
+    assert m.max_depth_m == pytest.approx(DEPTH_M, rel=0.15), m.max_depth_m
+    w = acc.measure_within(m.extent, False, m.volume_extent)
+    assert m.max_depth_m == pytest.approx(w.max_depth_m) and m.volume_m3 == pytest.approx(w.volume_m3)
