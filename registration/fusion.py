@@ -142,6 +142,7 @@ class TsdfFusion:
             mesh.remove_triangles_by_mask(small)
             del tri
             mesh.remove_unreferenced_vertices()
+        mesh = _canonical_order(mesh)
         mesh.compute_vertex_normals()
         v = np.asarray(mesh.vertices)
         n = np.asarray(mesh.vertex_normals)
@@ -157,3 +158,26 @@ class TsdfFusion:
             else np.full((len(v), 3), 0.5, np.float32)
         )
         return SurfaceMap(v.copy(), n.copy(), colors, np.asarray(mesh.triangles, dtype=np.int32).copy())
+
+
+def _canonical_order(mesh):
+    """The mesh with its vertices sorted by position and its triangles by their vertices (winding
+    kept). The voxel block grid's parallel hash map hands out blocks in a different order on every
+    run, and so the extracted mesh's order; everything downstream (cell ids, regions, sums) then
+    depends only on the fused surface."""
+    o3d = import_open3d()
+    v = np.asarray(mesh.vertices)
+    t = np.asarray(mesh.triangles, dtype=np.int64)
+    order = np.lexsort(v.T[::-1])  # by x, then y, then z
+    rank = np.empty(len(v), np.int64)
+    rank[order] = np.arange(len(v))
+    t = rank[t]
+    first = np.argmin(t, axis=1)  # rotate each triangle to start at its lowest vertex
+    t = np.take_along_axis(t, (first[:, None] + np.arange(3)) % 3, axis=1)
+    t = t[np.lexsort(t.T[::-1])]
+    out = o3d.geometry.TriangleMesh(
+        o3d.utility.Vector3dVector(v[order]), o3d.utility.Vector3iVector(t.astype(np.int32))
+    )
+    if mesh.has_vertex_colors():
+        out.vertex_colors = o3d.utility.Vector3dVector(np.asarray(mesh.vertex_colors)[order])
+    return out

@@ -1,6 +1,6 @@
 """Measurements of one defect region on the surface map.
 
-- Surface: a RANSAC plane (open3d `segment_plane`) through the cells of a ring around the region.
+- Surface: a RANSAC plane (seeded, reproducible) through the cells of a ring around the region.
 - Spalling: extent from the cells below that plane (or the voted cells), opening area (cell areas
   projected on the plane), max and mean depth below the plane, volume = sum(depth x projected area).
 - Crack: length of the skeleton of its cells on the plane; width from the image of the best views
@@ -16,7 +16,7 @@ import cv2
 import numpy as np
 from scipy.spatial import ConvexHull, cKDTree
 
-from flightlog import CLASS_ID, CameraCalibration, import_open3d
+from flightlog import CLASS_ID, CameraCalibration
 from registration.config import MeasureConfig
 from registration.crackwidth import ViewWidths, view_widths
 from registration.fusion import SurfaceMap
@@ -62,17 +62,29 @@ class DefectMeasurement:
 
 
 def fit_plane(points: np.ndarray, cfg: MeasureConfig, seed: int = 0) -> tuple[np.ndarray, float, float]:
-    """(normal, offset, inlier rms) of the dominant plane through points (open3d RANSAC)."""
-    o3d = import_open3d()
+    """(normal, offset, inlier rms) of the dominant plane through points: RANSAC over
+    `cfg.ransac_iterations` three-point samples drawn with `seed`, the most inliers within
+    `cfg.ransac_threshold_m` (the first such sample on a tie), refined by least squares on them.
+
+    Reproducible: open3d's `segment_plane` scores its samples on parallel threads and, on equal
+    inlier counts, keeps whichever came first, so the same points gave different planes (and
+    regions) from run to run."""
+    points = np.asarray(points, np.float64)
     if len(points) < 3:
         raise ValueError("a plane needs at least three points")
-    o3d.utility.random.seed(seed)
-    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
-    (a, b, c, d), inliers = pc.segment_plane(cfg.ransac_threshold_m, 3, cfg.ransac_iterations)
-    n = np.array([a, b, c])
-    s = np.linalg.norm(n)
-    n, d = n / s, d / s
-    inl = points[np.asarray(inliers)]
+    rng = np.random.default_rng(seed)
+    a, b, c = points[rng.integers(0, len(points), (3, cfg.ransac_iterations))]
+    n = np.cross(b - a, c - a)
+    norm = np.linalg.norm(n, axis=1)
+    ok = norm > 1e-12  # degenerate (repeated or collinear) samples score nothing
+    n = n[ok] / norm[ok, None]
+    if not len(n):
+        raise ValueError("the points are collinear: no plane")
+    d = -np.sum(n * a[ok], axis=1)
+    inliers_per_sample = (np.abs(points @ n.T + d) <= cfg.ransac_threshold_m).sum(axis=0)
+    best = int(np.argmax(inliers_per_sample))
+    n = n[best]
+    inl = points[np.abs(points @ n + d[best]) <= cfg.ransac_threshold_m]
     # least-squares refinement on the inliers
     centre = inl.mean(axis=0)
     _, _, vt = np.linalg.svd(inl - centre, full_matrices=False)

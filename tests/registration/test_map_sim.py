@@ -208,6 +208,24 @@ def test_stereo_registration_finds_the_defects(scan_log):
 
 
 @pytest.mark.slow
+def test_registration_is_reproducible(scan_log):
+    """The same log, trajectory and evidence give the same map and defects, run after run (open3d's
+    parallel voxel hash map and RANSAC had made both vary)."""
+    log_dir, _, vio, _ = scan_log
+    a, b = (register(log_dir, vio, "oracle", _gt_config()) for _ in range(2))
+    assert np.array_equal(a.surface.vertices_world, b.surface.vertices_world)
+    assert np.array_equal(a.surface.triangles, b.surface.triangles)
+
+    def figures(result):
+        return [
+            (d.id, d.kind, d.cells.tolist(), d.area_m2, d.max_depth_m, d.volume_m3, d.centroid_world.tolist())
+            for d in result.defects
+        ]
+
+    assert figures(a) and figures(a) == figures(b)
+
+
+@pytest.mark.slow
 def test_cracks_found_and_measured(crack_log):
     log_dir, _, vio, _ = crack_log
     result = register(log_dir, vio, "oracle", _gt_config())
