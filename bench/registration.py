@@ -53,7 +53,9 @@ _spec.loader.exec_module(_scans)
 # the previous default); "relief-aligned": each pair aligned across its baseline first
 # (`sweep.residual_shift_m`); "relief-stereo": the relief from each view's stereo depth;
 # with --detections, "relief-grown": a segmented cavity's cells grown over the depression
-# around them (`ReliefConfig.segment_grow_fraction` 0.5; off by default))
+# around them (`ReliefConfig.segment_grow_fraction` 0.5; off by default); "relief-hysteresis": the
+# cavities segmented in the images grown over the connected pixels above 2 sigma
+# (`MeasureConfig.spall_seg_k_sigma_low`; off by default))
 ORACLE_CONFIGS = (
     "gt",
     "stereo",
@@ -63,7 +65,7 @@ ORACLE_CONFIGS = (
     "relief-aligned",
     "relief-stereo",
 )
-CONFIGS = (*ORACLE_CONFIGS, "relief-grown", "plain-vote")
+CONFIGS = (*ORACLE_CONFIGS, "relief-grown", "relief-hysteresis", "plain-vote")
 
 
 def map_rms_m(result, world, T_true_world: np.ndarray | None) -> float:
@@ -94,6 +96,8 @@ def config(name: str, frame_step: int = 1):
         cfg.relief.sweep.agree_rel = 1e6
     if name == "relief-grown":
         cfg.relief.segment_grow_fraction = 0.5
+    if name == "relief-hysteresis":
+        cfg.measure.spall_seg_k_sigma_low = 2.0
     if name == "relief-aligned":
         cfg.relief.sweep.align_max_m = 0.05
     if name == "plain-vote":

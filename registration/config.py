@@ -129,6 +129,10 @@ class MeasureConfig(_Model):
     spall_seg: bool = True
     spall_seg_block_windows: float = Field(1.5, gt=0.0)  # black-hat element, in window widths
     spall_seg_k_sigma: float = Field(3.0, gt=0.0)
+    # hysteresis: a cavity above k_sigma grows over the connected pixels above this where it stays
+    # compact (None: off; on four flown demos it filled small cavities' walls, and spread one
+    # spall over the dark face around it to twice its area: README)
+    spall_seg_k_sigma_low: float | None = Field(None, gt=0.0)
     spall_seg_min_size_windows: float = Field(0.16, ge=0.0)  # 4 cm at 0.25 m windows; tie holes 2.5 cm
 
 

@@ -62,14 +62,6 @@ def above_robust(values: np.ndarray, region: np.ndarray, k_sigma: float) -> np.n
     return (values > med + k_sigma * sigma) & region
 
 
-def dark_outliers(
-    image: np.ndarray, region: np.ndarray, block_px: int, blur_px: int, k_sigma: float
-) -> np.ndarray:
-    """Pixels of `region` darker than their surroundings: the black-hat (`blackhat`, `block_px`)
-    above the region's median + k robust sigma."""
-    return above_robust(blackhat(image, block_px, blur_px), region, k_sigma)
-
-
 @dataclass(frozen=True)
 class CrackSegmentation:
     """Settings of `crack_pixels` (MeasureConfig.crack_seg_*)."""
@@ -129,27 +121,54 @@ def spall_pixels(
     block_windows: float,
     k_sigma: float,
     min_size: float,
+    k_sigma_low: float | None = None,
 ) -> np.ndarray:
     """The cavities inside `region` (bool, the union of spalling windows): dark blobs, i.e. the
     morphological black-hat with an element `block_windows` windows wide (so a cavity up to that
     size is filled by the closing) above median + k robust sigma of the region, as compact
     components at least `min_size` windows across (a disc's area; tie holes and pores are smaller).
-    A spall's cavity reads dark: its broken faces are rough and self-shadowed."""
+    A spall's cavity reads dark: its broken faces are rough and self-shadowed.
+
+    `k_sigma_low` (hysteresis): each cavity found grows over the connected pixels above median +
+    `k_sigma_low` sigma (its walls are less dark than its shadowed core) where it stays compact;
+    no blob is found at that level that was not found above `k_sigma`."""
     if not region.any():
         return np.zeros_like(region)
     block = odd_px(block_windows * window_px)
-    mask = dark_outliers(image, region, block, 5, k_sigma).astype(np.uint8)
-    mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
-    n, lab, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
-    keep = np.zeros(n, bool)
+    bh = blackhat(image, block, 5)
     min_area = np.pi / 4 * (min_size * window_px) ** 2
+    cavities = _compact_blobs(above_robust(bh, region, k_sigma), min_area)
+    if k_sigma_low is None or k_sigma_low >= k_sigma or not cavities.any():
+        return cavities
+    weak = _open(above_robust(bh, region, k_sigma_low))
+    _, lab = cv2.connectedComponents((weak | cavities).astype(np.uint8), connectivity=8)
+    grown = cavities.copy()
+    for c in np.unique(lab[cavities]):
+        blob = lab == c
+        if _elongation(blob) <= MAX_CAVITY_ELONGATION:
+            grown |= blob
+    return grown
+
+
+def _open(mask: np.ndarray) -> np.ndarray:
+    return cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8)) > 0
+
+
+def _elongation(blob: np.ndarray) -> float:
+    """Major over minor axis of a blob (bool), from its second moments."""
+    ys, xs = np.nonzero(blob)
+    ev = np.linalg.eigvalsh(np.cov(np.stack([xs, ys]).astype(np.float64)))
+    return float(np.sqrt(ev[1] / max(ev[0], 1e-9)))
+
+
+def _compact_blobs(mask: np.ndarray, min_area: float) -> np.ndarray:
+    """The components of `mask` (opened) of at least `min_area` px that are compact: a weathering
+    streak or a crack is long and thin."""
+    n, lab, stats, _ = cv2.connectedComponentsWithStats(_open(mask).astype(np.uint8), connectivity=8)
+    keep = np.zeros(n, bool)
     for c in range(1, n):
-        if stats[c, cv2.CC_STAT_AREA] < min_area:
-            continue
-        ys, xs = np.nonzero(lab == c)
-        ev = np.linalg.eigvalsh(np.cov(np.stack([xs, ys]).astype(np.float64)))
-        # compact: a weathering streak or a crack is long and thin
-        keep[c] = np.sqrt(ev[1] / max(ev[0], 1e-9)) <= MAX_CAVITY_ELONGATION
+        if stats[c, cv2.CC_STAT_AREA] >= min_area:
+            keep[c] = _elongation(lab == c) <= MAX_CAVITY_ELONGATION
     return keep[lab]
 
 
@@ -167,7 +186,7 @@ class DetectionEvidence:
         *,
         crack_seg: CrackSegmentation,
         tolerance_ns: int = 1_000_000,
-        spall_seg: tuple[float, float, float] | None = None,
+        spall_seg: tuple[float, float, float, float | None] | None = None,
     ):
         from deepinspect.detections import read_detections
 

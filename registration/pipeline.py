@@ -106,7 +106,12 @@ def _evidence(flight: FlightLog, detections, cfg: RegistrationConfig) -> Evidenc
                 m.crack_seg_max_width_m,
             ),
             spall_seg=(
-                (m.spall_seg_block_windows, m.spall_seg_k_sigma, m.spall_seg_min_size_windows)
+                (
+                    m.spall_seg_block_windows,
+                    m.spall_seg_k_sigma,
+                    m.spall_seg_min_size_windows,
+                    m.spall_seg_k_sigma_low,
+                )
                 if m.spall_seg
                 else None
             ),

@@ -48,6 +48,33 @@ def test_spall_pixels_find_the_cavity_not_tie_holes_or_stains():
     assert not spall_pixels(img, left, 60.0, 1.5, 3.0, 0.16)[cavity].any()
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_spall_pixels_hysteresis_takes_the_cavitys_lit_wall(seed):
+    """A cavity whose core is in shadow and whose wall ring is lit, only a little darker than the
+    face: the core alone passes 3 sigma; with hysteresis the cavity grows over the wall it touches,
+    and not over a patch nearly as dark that holds only a pore (a blob too small to be a cavity)."""
+    h, w = 200, 260
+    img = _concrete(h, w, 3 + seed)
+    yy, xx = np.mgrid[0:h, 0:w]
+    rng = np.random.default_rng(4 + seed)
+    r2 = (xx - 80) ** 2 + (yy - 100) ** 2
+    core, cavity = r2 <= 12**2, r2 <= 20**2  # the wall: a ring 8 px wide around the core
+    img[cavity] = 145.0 + rng.normal(0.0, 2.0, int(cavity.sum()))  # 5 grey levels darker
+    img[core] = 70.0 + rng.normal(0.0, 12.0, int(core.sum()))
+    patch = (np.abs(xx - 200) <= 12) & (np.abs(yy - 100) <= 12)
+    img[patch] = 147.0 + rng.normal(0.0, 2.0, int(patch.sum()))
+    img[(xx - 200) ** 2 + (yy - 100) ** 2 <= 2**2] = 60.0  # a pore in it, 5 px across
+    img = np.clip(img, 0, 255).astype(np.uint8)
+    region = np.ones((h, w), bool)
+    args = dict(window_px=60.0, block_windows=1.5, k_sigma=3.0, min_size=0.16)
+    plain = spall_pixels(img, region, **args)
+    grown = spall_pixels(img, region, **args, k_sigma_low=2.0)
+    assert (plain & cavity).sum() < 0.75 * cavity.sum()  # the core and a little of the wall
+    assert (grown & cavity).sum() >= 0.9 * cavity.sum()
+    near = cv2.dilate(cavity.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
+    assert (grown & ~near).sum() <= 0.05 * cavity.sum() and not grown[patch].any()
+
+
 def test_crack_pixels_keep_the_sharp_line_not_a_broad_stain():
     h, w = 200, 200
     img = _concrete(h, w, 2)
