@@ -81,7 +81,13 @@ def fit_plane(points: np.ndarray, cfg: MeasureConfig, seed: int = 0) -> tuple[np
     if not len(n):
         raise ValueError("the points are collinear: no plane")
     d = -np.sum(n * a[ok], axis=1)
-    inliers_per_sample = (np.abs(points @ n.T + d) <= cfg.ransac_threshold_m).sum(axis=0)
+    chunk = max(1, 2_000_000 // len(points))  # samples scored at once (memory)
+    inliers_per_sample = np.concatenate(
+        [
+            (np.abs(points @ n[i : i + chunk].T + d[i : i + chunk]) <= cfg.ransac_threshold_m).sum(axis=0)
+            for i in range(0, len(n), chunk)
+        ]
+    )
     best = int(np.argmax(inliers_per_sample))
     n = n[best]
     inl = points[np.abs(points @ n + d[best]) <= cfg.ransac_threshold_m]

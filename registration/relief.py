@@ -257,12 +257,12 @@ class ReliefAccumulator:
         """A segmented cavity's extent (default: its cells) and the depression found in depth within
         `cfg.volume_margin_m` of it: the layers' blur (correlation windows, smoothing) spreads
         the cavity's depth past its outline, and the depth there is still the cavity's volume."""
+        if got is None or self.cfg.volume_margin_m <= 0:
+            return self.footprint if extent is None else extent
         if extent is None:
             extent, dist_m = self.footprint, self.dist_m
         else:
             dist_m = cv2.distanceTransform((~extent).astype(np.uint8), cv2.DIST_L2, 5) * self.cfg.raster_m
-        if got is None or self.cfg.volume_margin_m <= 0:
-            return extent
         return extent | (got[0] & (dist_m <= self.cfg.volume_margin_m))
 
     def measure_within(
