@@ -53,6 +53,10 @@ class DefectMeasurement:
     plane_rms_m: float | None = None
     extent_source: str = "votes"
     depth_source: str | None = None  # spall: "mesh", "stereo" (views' stereo depth), "sweep", "groundtruth"
+    # spall depth from layers of heights (stereo views or sweep pairs): the layers behind the
+    # extent's median raster cell, and the share of its cells seen by enough of them
+    depth_layers: int | None = None
+    depth_coverage: float | None = None
     width_method: str | None = None  # crack: "profile" (sub-pixel) or "binary"
     geometric_edge_fraction: float | None = None  # share of the outline confirmed by depth edges
     lat_deg: float | None = None

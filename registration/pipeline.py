@@ -357,6 +357,7 @@ def _relief(
             continue
         d.max_depth_m, d.volume_m3 = r.max_depth_m, r.volume_m3
         d.depth_source = "groundtruth" if cfg.depth.source == "groundtruth" else r.depth_source
+        d.depth_layers, d.depth_coverage = r.cell_layers, r.coverage
         # a segmented cavity keeps its outline and area (the views give its depth and volume),
         # grown cells their area plus what was grown; any other extent is the relief's
         if r.extent_from_depth:

@@ -45,6 +45,7 @@ class ReliefMeasurement:
     # theirs (m^2; the raster's discs around the cells cover more than the cells, so the area is
     # the cells' plus this); None: not grown
     grown_m2: float | None = None
+    cell_layers: int = 0  # layers (views or view pairs) behind the extent's median raster cell
 
 
 class ReliefAccumulator:
@@ -345,6 +346,7 @@ class ReliefAccumulator:
             outline_uv=self.lo + big.astype(float) * c.raster_m,
             centroid_uv=centroid,
             coverage=float(np.mean(count[extent] >= c.min_views_per_cell)),
+            cell_layers=int(np.median(count[extent])),
             extent=extent,
             volume_extent=volume_extent,
         )

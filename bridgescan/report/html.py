@@ -31,6 +31,28 @@ def _fmt(v, scale=1.0, digits=1) -> str:
     return "–" if v is None else f"{v * scale:.{digits}f}"
 
 
+# a spall depth from fewer layers of heights, or seen by enough of them over less of its extent,
+# is marked for the engineer (ReliefConfig.min_views is 3)
+FEW_DEPTH_LAYERS, LOW_DEPTH_COVERAGE = 3, 0.5
+
+
+def _depth_note(d: dict) -> str:
+    """How a spall's depth was measured: source, layers behind its median cell and the share of
+    its extent they saw ("few views" where that is thin), e.g. "(sweep, 8 layers, 92%)"."""
+    if not d.get("depth_source"):
+        return ""
+    parts = [html.escape(d["depth_source"])]
+    layers, cov = d.get("depth_layers"), d.get("depth_coverage")
+    if layers is not None:
+        parts.append(f"{layers} layers")
+    if cov is not None:
+        parts.append(f"{cov:.0%} seen")
+    note = "<br>(" + ", ".join(parts) + ")"
+    if (layers is not None and layers < FEW_DEPTH_LAYERS) or (cov is not None and cov < LOW_DEPTH_COVERAGE):
+        note += "<br><b>few views: read with care</b>"
+    return note
+
+
 def crop_of(o: RegistrationOutputs, d: dict, margin_px: int = 30) -> np.ndarray | None:
     """A BGR crop of the defect's best view with its outline drawn, or None."""
     import cv2
@@ -195,7 +217,7 @@ def write_report(o: RegistrationOutputs, path: Path | str | None = None) -> Path
             f"({', '.join(f'{x:.2f}' for x in d['centroid_world_m'])}) m</td>"
             f"<td>{_fmt(d['area_m2'], 1e4)}</td><td>{_fmt(d['extent_m'], 100)}</td>"
             f"<td>{_fmt(d.get('max_depth_m'), 1e3)} / {_fmt(d.get('mean_depth_m'), 1e3)}"
-            f"{'<br>(' + html.escape(d['depth_source']) + ')' if d.get('depth_source') else ''}</td>"
+            f"{_depth_note(d)}</td>"
             f"<td>{_fmt(d.get('volume_m3'), 1e6)}</td><td>{_fmt(d.get('length_m'), 1, 2)}</td>"
             f"<td>{_fmt(d.get('max_width_m'), 1e3)} / {_fmt(d.get('mean_width_m'), 1e3)}</td>"
             f"<td>{_fmt(d['confidence'], 1, 2)}</td><td>{d['views']}</td>"

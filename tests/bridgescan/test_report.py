@@ -42,3 +42,18 @@ def test_missing_output_folder_is_named(tmp_path):
 
     with pytest.raises(LogError, match=r"registration\.json"):
         load_outputs(tmp_path / "nowhere")
+
+
+def test_a_thinly_supported_spall_depth_is_marked():
+    """The depth cell says how the depth was measured and marks one seen by few layers or over
+    little of the spall (a flown demo's spall: its median cell in 1 stereo layer, 49% of it in 2
+    or more; depth +62%)."""
+    from bridgescan.report.html import _depth_note
+
+    well = _depth_note({"depth_source": "sweep", "depth_layers": 8, "depth_coverage": 0.92})
+    assert "sweep, 8 layers, 92% seen" in well and "read with care" not in well
+    for layers, seen in ((2, 0.9), (5, 0.49)):
+        note = _depth_note({"depth_source": "stereo", "depth_layers": layers, "depth_coverage": seen})
+        assert "read with care" in note
+    assert _depth_note({"depth_source": "mesh"}) == "<br>(mesh)"
+    assert _depth_note({"class": "crack"}) == ""

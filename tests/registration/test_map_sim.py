@@ -204,6 +204,9 @@ def test_stereo_registration_finds_the_defects(scan_log):
     assert ev.summary["spalling"]["max_depth_rel_error_median"] <= 0.24
     assert ev.summary["spalling"]["volume_rel_error_median"] <= 0.19
     assert "sweep" in {d.depth_source for d in result.defects if d.kind == "spalling"}
+    for d in result.defects:  # how well each relief depth is supported, for the report
+        if d.depth_source in ("stereo", "sweep"):
+            assert d.depth_layers >= 1 and 0.0 < d.depth_coverage <= 1.0
     assert ev.summary["depth_steps"]["false_per_10m2"] <= 1.0
 
 
