@@ -6,6 +6,7 @@ recording, HTML report)."""
 
 import importlib.util
 import json
+import re
 import shutil
 import subprocess
 import sys
@@ -128,7 +129,7 @@ def test_oracle_registration_meets_targets(scan_log, tmp_path):
     assert verify.returncode == 0, verify.stderr
     html = write_report(outputs).read_text()
     assert html.count("data:image/png;base64") >= len(result.defects) + 3
-    assert "(groundtruth)" in html
+    assert re.search(r"\(groundtruth, \d+ layers, \d+% seen\)", html)  # how each depth was measured
 
 
 @pytest.mark.slow
