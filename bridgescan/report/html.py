@@ -38,7 +38,7 @@ FEW_DEPTH_LAYERS, LOW_DEPTH_COVERAGE = 3, 0.5
 
 def _depth_note(d: dict) -> str:
     """How a spall's depth was measured: source, layers behind its median cell and the share of
-    its extent they saw ("few views" where that is thin), e.g. "(sweep, 8 layers, 92%)"."""
+    its extent they saw ("few views" where that is thin), e.g. "(sweep, 8 layers, 92% seen)"."""
     if not d.get("depth_source"):
         return ""
     parts = [html.escape(d["depth_source"])]
