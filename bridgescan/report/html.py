@@ -12,6 +12,7 @@ import numpy as np
 
 from bridgescan.review.outputs import CLASS_COLORS, RegistrationOutputs
 from flightlog import read_gray
+from registration.config import ReliefConfig
 
 _CSS = """body{font-family:sans-serif;margin:2em;color:#222}table{border-collapse:collapse}
 td,th{border:1px solid #ccc;padding:4px 8px;font-size:13px;vertical-align:middle}th{background:#eee}
@@ -31,9 +32,10 @@ def _fmt(v, scale=1.0, digits=1) -> str:
     return "–" if v is None else f"{v * scale:.{digits}f}"
 
 
-# a spall depth from fewer layers of heights, or seen by enough of them over less of its extent,
-# is marked for the engineer (ReliefConfig.min_views is 3)
-FEW_DEPTH_LAYERS, LOW_DEPTH_COVERAGE = 3, 0.5
+# a spall depth from fewer layers of heights than the relief asks by default, or seen by enough
+# of them over less than this share of its extent, is marked for the engineer
+FEW_DEPTH_LAYERS = ReliefConfig.model_fields["min_views"].default
+LOW_DEPTH_COVERAGE = 0.5
 
 
 def _depth_note(d: dict) -> str:
