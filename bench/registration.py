@@ -55,7 +55,9 @@ _spec.loader.exec_module(_scans)
 # with --detections, "relief-grown": a segmented cavity's cells grown over the depression
 # around them (`ReliefConfig.segment_grow_fraction` 0.5; off by default); "relief-hysteresis": the
 # cavities segmented in the images grown over the connected pixels above 2 sigma
-# (`MeasureConfig.spall_seg_k_sigma_low`; off by default))
+# (`MeasureConfig.spall_seg_k_sigma_low`; off by default), "relief-any-facing": defects kept
+# whichever way their surface faces (`StructureMaskConfig.max_normal_angle_deg` None; the
+# previous default))
 ORACLE_CONFIGS = (
     "gt",
     "stereo",
@@ -65,7 +67,7 @@ ORACLE_CONFIGS = (
     "relief-aligned",
     "relief-stereo",
 )
-CONFIGS = (*ORACLE_CONFIGS, "relief-grown", "relief-hysteresis", "plain-vote")
+CONFIGS = (*ORACLE_CONFIGS, "relief-grown", "relief-hysteresis", "relief-any-facing", "plain-vote")
 
 
 def map_rms_m(result, world, T_true_world: np.ndarray | None) -> float:
@@ -98,6 +100,8 @@ def config(name: str, frame_step: int = 1):
         cfg.relief.segment_grow_fraction = 0.5
     if name == "relief-hysteresis":
         cfg.measure.spall_seg_k_sigma_low = 2.0
+    if name == "relief-any-facing":
+        cfg.structure.max_normal_angle_deg = None
     if name == "relief-aligned":
         cfg.relief.sweep.align_max_m = 0.05
     if name == "plain-vote":

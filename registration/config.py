@@ -299,11 +299,18 @@ class AlignConfig(_Model):
 
 class StructureMaskConfig(_Model):
     """Report defects only on the structure described by LOG/structure.yaml (when the log has one and
-    the map is in the mission's world frame): regions on the ground, water or background are dropped."""
+    the map is in the mission's world frame): regions on the ground, water or background, or on a
+    surface that faces no face of the structure (the map's bevel where a pier meets the ground), are
+    dropped."""
 
     enabled: bool = True
     tolerance_m: float = Field(0.3, gt=0.0)  # map + world-alignment error allowed off the prisms
     min_share: float = Field(0.5, gt=0.0, le=1.0)  # share of a region's cells that must be on it
+    # a measured defect's surface (its plane's normal) must face the way a face of the structure
+    # within the tolerance does, to this angle (None: not checked; StructureMask.on_face). On four
+    # flown demos true defects' planes were 0-27 degrees off their face, the false spalls on the
+    # bevel where a pier meets the ground 49-66
+    max_normal_angle_deg: float | None = Field(40.0, gt=0.0, lt=90.0)
 
 
 class RegistrationConfig(_Model):

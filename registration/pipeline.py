@@ -255,6 +255,20 @@ def _on_structure(regions, surface: SurfaceMap, mask, cfg: RegistrationConfig) -
     return kept
 
 
+def _faces_structure(d: DefectMeasurement, mask, cfg: RegistrationConfig) -> bool:
+    """Whether a measured defect's surface faces the way the structure's faces near it do (True
+    without a structure or with the check off)."""
+    angle = cfg.structure.max_normal_angle_deg
+    if mask is None or angle is None or mask.on_face(d.centroid_world, d.normal_world, angle):
+        return True
+    log.info(
+        "%s dropped: its surface faces (%.2f, %.2f, %.2f), no face of the structure near it does",
+        d.id,
+        *d.normal_world,
+    )
+    return False
+
+
 def _measure(
     flight, frames: FrameSource, surface: SurfaceMap, voter: MultiViewVoter, evidence, cfg, times, mask=None
 ):
@@ -287,6 +301,8 @@ def _measure(
             log.warning("region %s not measured: %s", rid, exc)
             continue
         if m.kind == "crack" and (m.length_m or 0.0) < cfg.regions.min_crack_length_m:
+            continue
+        if not _faces_structure(m, mask, cfg):
             continue
         defects.append(m)
     cell_class = voter.votes.decide(cfg.vote)

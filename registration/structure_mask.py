@@ -1,6 +1,9 @@
 """Defects only on the structure: a region is kept when its surface cells lie on the structure the
 log describes (LOG/structure.yaml, docs/interfaces.md: vertical prisms in world ENU), not on the
-ground, the water or the background the camera also saw.
+ground, the water or the background the camera also saw, and when the surface it was measured on
+faces the way a face of the structure there does (`StructureMask.on_face`): the fused map rounds
+the concave corner where a pier meets the ground into a bevel, which lies within the tolerance of
+the pier but faces neither the pier's side nor anything else the structure has.
 
 Needs the map in the mission's world frame (telemetry alignment); without it (world = VIO frame)
 the structure cannot be placed and nothing is masked.
@@ -8,6 +11,7 @@ the structure cannot be placed and nothing is masked.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -36,6 +40,42 @@ class Prism:
         d_xy = np.where(inside, 0.0, d_edge)
         d_z = np.maximum(np.maximum(self.base_z_m - p_world[:, 2], p_world[:, 2] - self.top_z_m), 0.0)
         return np.hypot(d_xy, d_z)
+
+    def faces(self) -> list[tuple[np.ndarray, Callable[[np.ndarray], float]]]:
+        """(outward unit normal (3,), distance (m) of a point (3,) to the face) of each side, the
+        top and the bottom."""
+        a = self.footprint_xy_m
+        b = np.roll(a, -1, axis=0)
+        x, y = a[:, 0], a[:, 1]
+        ccw = float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y)) > 0.0
+        out = []
+        for p0, p1 in zip(a, b, strict=True):
+            e = p1 - p0
+            length = float(np.linalg.norm(e))
+            if length < 1e-9:
+                continue
+            n = np.array([e[1], -e[0], 0.0]) / length * (1.0 if ccw else -1.0)
+            out.append((n, self._side_distance(p0, p1)))
+        out.append((np.array([0.0, 0.0, 1.0]), self._cap_distance(self.top_z_m)))
+        out.append((np.array([0.0, 0.0, -1.0]), self._cap_distance(self.base_z_m)))
+        return out
+
+    def _side_distance(self, p0: np.ndarray, p1: np.ndarray) -> Callable[[np.ndarray], float]:
+        def dist(p: np.ndarray) -> float:
+            e = p1 - p0
+            t = np.clip(np.dot(p[:2] - p0, e) / np.dot(e, e), 0.0, 1.0)
+            d_xy = float(np.linalg.norm(p[:2] - (p0 + t * e)))
+            d_z = max(self.base_z_m - p[2], p[2] - self.top_z_m, 0.0)
+            return float(np.hypot(d_xy, d_z))
+
+        return dist
+
+    def _cap_distance(self, z_m: float) -> Callable[[np.ndarray], float]:
+        def dist(p: np.ndarray) -> float:
+            flat = np.array([[p[0], p[1], 0.5 * (self.base_z_m + self.top_z_m)]])
+            return float(np.hypot(self.distance_m(flat)[0], p[2] - z_m))
+
+        return dist
 
 
 def read_structure(path: Path | str) -> list[Prism]:
@@ -70,3 +110,16 @@ class StructureMask:
 
     def on_structure(self, p_world: np.ndarray) -> np.ndarray:
         return self.distance_m(p_world) <= self.tolerance_m
+
+    def on_face(self, p_world: np.ndarray, normal_world: np.ndarray, max_angle_deg: float) -> bool:
+        """Whether a surface at `p_world` (3,) facing `normal_world` (3,) lies on a face of the
+        structure: some face within the tolerance of it faces the same way within `max_angle_deg`."""
+        p = np.asarray(p_world, dtype=np.float64).reshape(3)
+        n = np.asarray(normal_world, dtype=np.float64).reshape(3)
+        n = n / max(float(np.linalg.norm(n)), 1e-12)
+        cos_max = float(np.cos(np.radians(max_angle_deg)))
+        return any(
+            float(np.dot(face_n, n)) >= cos_max and dist(p) <= self.tolerance_m
+            for prism in self.prisms
+            for face_n, dist in prism.faces()
+        )
