@@ -128,7 +128,9 @@ class TrainConfig(_Config):
     cache_dir: Path | None = None  # default: $XDG_CACHE_HOME/bridgescan/features (shared by runs)
     cache_dtype: Literal["float16", "float32"] = "float16"
     trunk_precision: Literal["bf16", "fp32"] = "bf16"  # bf16 runs the frozen trunk ~4x faster on AVX512/AMX
-    head_precision: Literal["bf16", "fp32"] = "bf16"  # autocast of the trained layers (fp32 weights)
+    # autocast of the trained layers (fp32 weights); "auto": bf16 where the CPU has bf16 arithmetic
+    # (AVX512-BF16 or AMX), else fp32: emulated, its backward pass took 24 s a step on an AVX2 CPU
+    head_precision: Literal["auto", "bf16", "fp32"] = "auto"
     max_train_per_source_class: int | None = None  # cap redundant patches of one photo
     checkpoint_every: int = 100
     threads: int = 2

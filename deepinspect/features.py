@@ -26,6 +26,13 @@ from deepinspect.progress import progress_bar
 _BF16_TRUNKS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
+def native_bf16() -> bool:
+    """Whether this CPU does bf16 arithmetic itself (AVX512-BF16 or AMX); elsewhere torch emulates
+    it, and a bf16 backward pass is many times slower than fp32."""
+    probes = ("_is_avx512_bf16_supported", "_is_amx_tile_supported")
+    return any(bool(getattr(torch.cpu, name, lambda: False)()) for name in probes)
+
+
 def bf16_trunk(model: FVGG) -> torch.nn.Sequential:
     """A bf16, channels-last copy of the frozen trunk (made once per model)."""
     if model not in _BF16_TRUNKS:

@@ -23,7 +23,7 @@ from deepinspect.augment import augment, load_patch
 from deepinspect.checkpoint import ModelInfo, load_model, save_model
 from deepinspect.compact import CompactNet, CompactSpec
 from deepinspect.config import AugmentConfig, TrainConfig
-from deepinspect.features import FeatureCache
+from deepinspect.features import FeatureCache, native_bf16
 from deepinspect.manifest import Manifest, Sample, manifest_hash, sample_key
 from deepinspect.metrics import calibrate_thresholds, classification_metrics, decide
 from deepinspect.model import FVGG
@@ -238,6 +238,7 @@ def train_fvgg(data: TrainData, out: Path, cfg: TrainConfig, resume: bool = True
     head_modules = [model.vgg.features[model.split_index :], model.vgg.classifier]
     for m in head_modules:
         m.train()
+    head_bf16 = cfg.head_precision == "bf16" or (cfg.head_precision == "auto" and native_bf16())
     with progress_bar() as bar:
         task = bar.add_task("train FVGG", total=cfg.iterations, completed=start, info="")
         for it in range(start, cfg.iterations):
@@ -248,7 +249,7 @@ def train_fvgg(data: TrainData, out: Path, cfg: TrainConfig, resume: bool = True
                 np.stack([feats[v][train_rows[i]] for i, v in zip(idx, var, strict=True)]).astype(np.float32)
             )
             y = torch.from_numpy(y_train[idx])
-            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.head_precision == "bf16"):
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=head_bf16):
                 logits = model.head(x)
                 loss = F.cross_entropy(logits.float(), y)
             opt.zero_grad(set_to_none=True)

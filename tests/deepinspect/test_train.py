@@ -144,3 +144,18 @@ def test_a_checkpoint_resumes_with_a_longer_schedule_only_if_its_past_is_unchang
     assert not _resumable(state, ran.model_copy(update={"iterations": 15}), 100)  # already past its end
     assert not _resumable(state, ran.model_copy(update={"lr": 2e-3}), 100)
     assert not _resumable(state, ran, 99)  # other data
+
+
+def test_bf16_is_native_only_where_the_cpu_says_so(monkeypatch):
+    """head_precision 'auto' trains in bf16 only on CPUs with bf16 arithmetic: emulated, its
+    backward pass was ~100x slower than fp32 (an AVX2 CPU: 24 s a step)."""
+    import torch
+
+    from deepinspect.features import native_bf16
+
+    monkeypatch.setattr(torch.cpu, "_is_avx512_bf16_supported", lambda: False, raising=False)
+    monkeypatch.setattr(torch.cpu, "_is_amx_tile_supported", lambda: False, raising=False)
+    assert not native_bf16()
+    monkeypatch.setattr(torch.cpu, "_is_amx_tile_supported", lambda: True, raising=False)
+    assert native_bf16()
+    assert TrainConfig().head_precision == "auto"
