@@ -148,7 +148,7 @@ def test_a_checkpoint_resumes_with_a_longer_schedule_only_if_its_past_is_unchang
 
 def test_bf16_is_native_only_where_the_cpu_says_so(monkeypatch):
     """head_precision 'auto' trains in bf16 only on CPUs with bf16 arithmetic: emulated, its
-    backward pass was ~100x slower than fp32 (an AVX2 CPU: 24 s a step)."""
+    backward pass was over 10x slower than fp32 (an AVX2 CPU: 24 s a step, under 2 s in fp32)."""
     import torch
 
     from deepinspect.features import native_bf16
