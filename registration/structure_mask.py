@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -31,19 +32,18 @@ class Prism:
         """(M,) Euclidean distance of points (M, 3) to the solid prism (0 inside)."""
         xy = p_world[:, :2]
         a = self.footprint_xy_m
-        b = np.roll(a, -1, axis=0)
-        ab = b - a  # (N, 2) edges
-        t = np.einsum("mnk,nk->mn", xy[:, None, :] - a[None], ab) / np.maximum(np.sum(ab * ab, axis=1), 1e-12)
-        closest = a[None] + np.clip(t, 0.0, 1.0)[..., None] * ab[None]
-        d_edge = np.min(np.linalg.norm(xy[:, None, :] - closest, axis=2), axis=1)
+        d_edge = np.min(_segment_distances_m(xy, a, np.roll(a, -1, axis=0)), axis=1)
         inside = PolygonPath(a).contains_points(xy)
-        d_xy = np.where(inside, 0.0, d_edge)
-        d_z = np.maximum(np.maximum(self.base_z_m - p_world[:, 2], p_world[:, 2] - self.top_z_m), 0.0)
-        return np.hypot(d_xy, d_z)
+        return np.hypot(np.where(inside, 0.0, d_edge), self._z_outside_m(p_world[:, 2]))
 
+    def _z_outside_m(self, z_m: np.ndarray) -> np.ndarray:
+        """How far heights lie below the base or above the top (0 between them)."""
+        return np.maximum(np.maximum(self.base_z_m - z_m, z_m - self.top_z_m), 0.0)
+
+    @cached_property
     def faces(self) -> list[tuple[np.ndarray, Callable[[np.ndarray], float]]]:
         """(outward unit normal (3,), distance (m) of a point (3,) to the face) of each side, the
-        top and the bottom."""
+        top and the bottom (made once per prism)."""
         a = self.footprint_xy_m
         b = np.roll(a, -1, axis=0)
         x, y = a[:, 0], a[:, 1]
@@ -61,12 +61,11 @@ class Prism:
         return out
 
     def _side_distance(self, p0: np.ndarray, p1: np.ndarray) -> Callable[[np.ndarray], float]:
+        a, b = p0[None], p1[None]
+
         def dist(p: np.ndarray) -> float:
-            e = p1 - p0
-            t = np.clip(np.dot(p[:2] - p0, e) / np.dot(e, e), 0.0, 1.0)
-            d_xy = float(np.linalg.norm(p[:2] - (p0 + t * e)))
-            d_z = max(self.base_z_m - p[2], p[2] - self.top_z_m, 0.0)
-            return float(np.hypot(d_xy, d_z))
+            d_xy = _segment_distances_m(p[None, :2], a, b)[0, 0]
+            return float(np.hypot(d_xy, self._z_outside_m(p[2])))
 
         return dist
 
@@ -76,6 +75,14 @@ class Prism:
             return float(np.hypot(self.distance_m(flat)[0], p[2] - z_m))
 
         return dist
+
+
+def _segment_distances_m(xy: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(M, N) distance of points xy (M, 2) to the segments a[n] -> b[n] ((N, 2) each)."""
+    ab = b - a
+    t = np.einsum("mnk,nk->mn", xy[:, None, :] - a[None], ab) / np.maximum(np.sum(ab * ab, axis=1), 1e-12)
+    closest = a[None] + np.clip(t, 0.0, 1.0)[..., None] * ab[None]
+    return np.linalg.norm(xy[:, None, :] - closest, axis=2)
 
 
 def read_structure(path: Path | str) -> list[Prism]:
@@ -121,5 +128,5 @@ class StructureMask:
         return any(
             float(np.dot(face_n, n)) >= cos_max and dist(p) <= self.tolerance_m
             for prism in self.prisms
-            for face_n, dist in prism.faces()
+            for face_n, dist in prism.faces
         )

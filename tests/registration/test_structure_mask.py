@@ -48,7 +48,7 @@ def test_mask_keeps_the_structure_and_drops_the_ground(tmp_path):
 @pytest.mark.parametrize("footprint", [SQUARE, SQUARE[::-1]], ids=["ccw", "cw"])
 def test_prism_faces_point_outwards_whichever_way_the_footprint_runs(footprint):
     pr = Prism("pier", footprint, 0.0, 5.0)
-    faces = pr.faces()
+    faces = pr.faces
     normals = {tuple(np.round(n, 6)) for n, _ in faces}
     assert normals == {(1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1)}
     east = next(dist for n, dist in faces if n[0] > 0.5)
