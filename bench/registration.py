@@ -57,7 +57,8 @@ _spec.loader.exec_module(_scans)
 # cavities segmented in the images grown over the connected pixels above 2 sigma
 # (`MeasureConfig.spall_seg_k_sigma_low`; off by default), "relief-any-facing": defects kept
 # whichever way their surface faces (`StructureMaskConfig.max_normal_angle_deg` None; the
-# previous default))
+# previous default), "relief-unsplit": one crack per group of windows, however far apart its crack
+# pixels lie (`RegionConfig.crack_split_gap_m` None; the previous default))
 ORACLE_CONFIGS = (
     "gt",
     "stereo",
@@ -67,7 +68,14 @@ ORACLE_CONFIGS = (
     "relief-aligned",
     "relief-stereo",
 )
-CONFIGS = (*ORACLE_CONFIGS, "relief-grown", "relief-hysteresis", "relief-any-facing", "plain-vote")
+CONFIGS = (
+    *ORACLE_CONFIGS,
+    "relief-grown",
+    "relief-hysteresis",
+    "relief-any-facing",
+    "relief-unsplit",
+    "plain-vote",
+)
 
 
 def map_rms_m(result, world, T_true_world: np.ndarray | None) -> float:
@@ -102,6 +110,8 @@ def config(name: str, frame_step: int = 1):
         cfg.measure.spall_seg_k_sigma_low = 2.0
     if name == "relief-any-facing":
         cfg.structure.max_normal_angle_deg = None
+    if name == "relief-unsplit":
+        cfg.regions.crack_split_gap_m = None
     if name == "relief-aligned":
         cfg.relief.sweep.align_max_m = 0.05
     if name == "plain-vote":

@@ -70,6 +70,10 @@ class RegionConfig(_Model):
     # probability over its cells >= the class's vote threshold): a dark blob or line at the
     # windows' edge, where the views mostly voted plain concrete, is not a spall or a crack
     cut_needs_mean_vote: tuple[str, ...] = ("spalling", "crack")
+    # a crack group's fine pixels farther apart than this are separate cracks (m; None: one crack
+    # per group): the classifier's windows join cracks 10-40 cm apart into one group, while one
+    # crack's pixels break by 3-5 cm where it narrows
+    crack_split_gap_m: float | None = Field(0.08, gt=0.0)
 
 
 class CrackWidthConfig(_Model):

@@ -47,10 +47,12 @@ def group_regions(
 ) -> list[Region]:
     """Per class, cells with the class's fine pixels (crack pixels, spall cavities) in enough views
     plus the classifier's decided cells, grouped; a group with fine pixels is cut to them (the
-    windows' union is 2-3x a small defect), one without keeps the classifier's cells. For the
+    windows' union is 2-3x a small defect), one without keeps the classifier's cells. A cut spall
+    group keeps its one cavity (the blob most views saw); a cut crack group is split where its
+    pixels lie more than `cfg.crack_split_gap_m` apart (one region per crack). For the
     classes in `cfg.fine_needs_votes` a group of fine pixels only, which the vote did not decide,
     is dropped; for those in `cfg.require_fine` a group without fine pixels is; for those in
-    `cfg.cut_needs_mean_vote` a cut group whose cells are not voted the class on average is."""
+    `cfg.cut_needs_mean_vote` a cut part whose cells are not voted the class on average is."""
     decided = votes.decide(vote_cfg)
     probs = votes.mean()
     area = surface.vertex_area_m2
@@ -72,17 +74,30 @@ def group_regions(
             cut = bool(fine[cls][cells].any())
             if not cut and name in cfg.require_fine:
                 continue
-            if cut:
-                cells = cells[fine[cls][cells]]  # the fine pixels, not the coarse windows
-                if cls == SPALLING:  # one cavity per group: the blob most views saw
-                    parts = cluster_cells(surface.vertices_world[cells], cfg.merge_gap_m.get(name, 0.02))
-                    score = np.bincount(parts, weights=votes.spall_sum[cells])
-                    cells = cells[parts == int(np.argmax(score))]
-                if name in cfg.cut_needs_mean_vote and not (
-                    np.nan_to_num(probs[cells, cls]).mean() >= vote_cfg.thresholds.get(name, 0.5)
+            for part in _cut_parts(surface, votes, cells, fine[cls], cls, cfg) if cut else [cells]:
+                if (
+                    cut
+                    and name in cfg.cut_needs_mean_vote
+                    and not (np.nan_to_num(probs[part, cls]).mean() >= vote_cfg.thresholds.get(name, 0.5))
                 ):
                     continue  # the pixels lie where the views mostly voted another class
-            if len(cells) < cfg.min_cells.get(name, 1) or area[cells].sum() < cfg.min_area_m2.get(name, 0.0):
-                continue
-            out.append(Region(cls, cells, cut))
+                small = area[part].sum() < cfg.min_area_m2.get(name, 0.0)
+                if len(part) >= cfg.min_cells.get(name, 1) and not small:
+                    out.append(Region(cls, part, cut))
     return out
+
+
+def _cut_parts(
+    surface: SurfaceMap, votes: CellVotes, cells: np.ndarray, fine: np.ndarray, cls: int, cfg: RegionConfig
+) -> list[np.ndarray]:
+    """A group cut to its fine pixels (the fine pixels, not the coarse windows): a spall's one
+    cavity, the blob most views saw; a group's cracks, its pixels split by `cfg.crack_split_gap_m`."""
+    cells = cells[fine[cells]]
+    if cls == SPALLING:
+        parts = cluster_cells(surface.vertices_world[cells], cfg.merge_gap_m.get("spalling", 0.02))
+        score = np.bincount(parts, weights=votes.spall_sum[cells])
+        return [cells[parts == int(np.argmax(score))]]
+    if cfg.crack_split_gap_m is None:
+        return [cells]
+    parts = cluster_cells(surface.vertices_world[cells], cfg.crack_split_gap_m)
+    return [cells[parts == k] for k in range(parts.max() + 1)]

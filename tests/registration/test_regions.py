@@ -177,6 +177,35 @@ def test_regions_are_cut_to_fine_cells_and_need_votes_pixels_and_a_mean_vote():
     assert set(np.flatnonzero(edge_cavity)) in cut
 
 
+def test_a_group_of_crack_windows_holding_two_cracks_makes_two_regions():
+    """The windows' union joins two cracks 30 cm apart into one group: its crack pixels are split
+    where they lie more than `crack_split_gap_m` apart, so each crack is a region, and one crack
+    broken by 4 cm where it narrows stays one region."""
+    n = 70
+    surface = _grid_surface(n)
+    votes = CellVotes(len(surface))
+    views = 6
+    votes.views[:] = views
+    votes.weight[:] = views
+    votes.prob_sum[:, 0] = views
+    windows = _block(n, 5, 5, 60)  # one group of crack windows, 60 cm across
+    votes.prob_sum[windows] = 0.0
+    votes.prob_sum[windows, CRACK] = views
+    iy, ix = (a.ravel() for a in np.mgrid[0:n, 0:n])
+    broken = windows & (ix == 15) & ~((iy >= 30) & (iy < 34))  # a crack with a 4 cm gap
+    straight = windows & (ix == 45)  # a second crack 30 cm away
+    votes.crack_sum[broken | straight] = 4
+    regions = group_regions(surface, votes, VoteConfig(), RegionConfig())
+    assert len(regions) == 2
+    assert {frozenset(r.cells) for r in regions} == {
+        frozenset(np.flatnonzero(broken)),
+        frozenset(np.flatnonzero(straight)),
+    }
+    assert all(r.kind == "crack" and r.fine for r in regions)
+    joined = group_regions(surface, votes, VoteConfig(), RegionConfig(crack_split_gap_m=None))
+    assert [set(r.cells) for r in joined] == [set(np.flatnonzero(broken | straight))]
+
+
 W = H = 100  # the voting views' image size
 
 
