@@ -58,7 +58,8 @@ _spec.loader.exec_module(_scans)
 # (`MeasureConfig.spall_seg_k_sigma_low`; off by default), "relief-any-facing": defects kept
 # whichever way their surface faces (`StructureMaskConfig.max_normal_angle_deg` None; the
 # previous default), "relief-unsplit": one crack per group of windows, however far apart its crack
-# pixels lie (`RegionConfig.crack_split_gap_m` None; the previous default))
+# pixels lie (`RegionConfig.crack_split_gap_m` None; the previous default), "relief-near": depth
+# fused and cast to 2.5 m instead of 4 m (`DepthConfig.max_depth_m`))
 ORACLE_CONFIGS = (
     "gt",
     "stereo",
@@ -74,6 +75,7 @@ CONFIGS = (
     "relief-hysteresis",
     "relief-any-facing",
     "relief-unsplit",
+    "relief-near",
     "plain-vote",
 )
 
@@ -110,6 +112,8 @@ def config(name: str, frame_step: int = 1):
         cfg.measure.spall_seg_k_sigma_low = 2.0
     if name == "relief-any-facing":
         cfg.structure.max_normal_angle_deg = None
+    if name == "relief-near":
+        cfg.depth.max_depth_m = 2.5
     if name == "relief-unsplit":
         cfg.regions.crack_split_gap_m = None
     if name == "relief-aligned":
