@@ -59,7 +59,8 @@ _spec.loader.exec_module(_scans)
 # whichever way their surface faces (`StructureMaskConfig.max_normal_angle_deg` None; the
 # previous default), "relief-unsplit": one crack per group of windows, however far apart its crack
 # pixels lie (`RegionConfig.crack_split_gap_m` None; the previous default), "relief-near": depth
-# fused and cast to 2.5 m instead of 4 m (`DepthConfig.max_depth_m`))
+# fused to 2.5 m instead of 3 m (`DepthConfig.max_depth_m`), "relief-far": to 4 m (the previous
+# default))
 ORACLE_CONFIGS = (
     "gt",
     "stereo",
@@ -76,6 +77,7 @@ CONFIGS = (
     "relief-any-facing",
     "relief-unsplit",
     "relief-near",
+    "relief-far",
     "plain-vote",
 )
 
@@ -114,6 +116,8 @@ def config(name: str, frame_step: int = 1):
         cfg.structure.max_normal_angle_deg = None
     if name == "relief-near":
         cfg.depth.max_depth_m = 2.5
+    if name == "relief-far":
+        cfg.depth.max_depth_m = 4.0
     if name == "relief-unsplit":
         cfg.regions.crack_split_gap_m = None
     if name == "relief-aligned":

@@ -22,7 +22,10 @@ class DepthConfig(_Model):
     source: Literal["stereo", "groundtruth"] = "stereo"
     stereo: StereoConfig = Field(default_factory=StereoConfig)
     min_depth_m: float = Field(0.6, gt=0.0)  # the SGBM disparity range reaches down to this
-    max_depth_m: float = Field(4.0, gt=0.0)  # farther depth is left out of the map (too coarse)
+    # farther depth is left out of the map: too coarse (one pixel of disparity spans ~0.4 m at the
+    # demo's half-resolution camera at 3 m); fused to 4 m the flown maps were 38-44 mm RMS off the
+    # world, to 3 m 26-29 mm, and every defect figure as good or better (README)
+    max_depth_m: float = Field(3.0, gt=0.0)
     min_confidence: float = Field(0.2, ge=0.0, le=1.0)  # stereo pixels below are not fused
     frame_step: int = Field(1, ge=1)  # use every n-th stereo pair
 
