@@ -149,6 +149,7 @@ def row(label: str, name: str, result, ev, world) -> dict:
     s = ev.summary
     t = result.times.per_frame()
     width = [abs(m.width_error_m) for m in ev.matches if m.in_scope and m.width_error_m is not None]
+    shifts = [m.pose_shift_m for m in ev.matches if m.found and m.in_scope and m.pose_shift_m is not None]
     try:
         rms = map_rms_m(result, world, ev.T_true_world) if world is not None else None
     except Exception:  # a log whose world is not rebuildable
@@ -179,6 +180,8 @@ def row(label: str, name: str, result, ev, world) -> dict:
             ],
             default=None,
         ),
+        # the largest shift the trajectory alone puts on a found defect (registration.evaluate)
+        "pose_shift_max_m": max(shifts, default=None),
         "area_err": s["spalling"]["area_rel_error_median"],
         "area_bias": s["spalling"]["area_rel_error_bias"],
         "depth_err": s["spalling"]["max_depth_rel_error_median"],
@@ -205,6 +208,7 @@ COLUMNS = (
     ("steps_false_per_10m2", "steps false/10m²", 1, ".1f"),
     ("pos_map_max_m", "pos map cm", 100, ".1f"),
     ("pos_world_max_m", "pos world cm", 100, ".0f"),
+    ("pose_shift_max_m", "traj shift cm", 100, ".1f"),
     ("area_err", "area", 1, ".2f"),
     ("depth_err", "depth", 1, ".2f"),
     ("depth_bias", "depth bias", 1, "+.2f"),

@@ -29,17 +29,24 @@ Two frames (`Evaluation.summary["frames"]` says which is which):
 - *world* (absolute, limited by the GPS that tied the trajectory to the world): defect positions
   as registered, against the true world positions: `world_position_error_*`. None when the world
   frame is only the VIO frame (no telemetry).
+
+The trajectory's share of a found defect's map-relative position error (`pose_shift_m`): where
+the estimated camera poses put the defect's texture. Each of the region's best views sees the true
+defect (spall centroid, crack polyline vertices) through its true pose; the same pixels cast with
+the estimated pose (in the map frame) land on the defect's plane shifted along it; the mean shift
+over the views is what no registration of those images can remove (the map, built with the same
+poses, shows no such shift on a flat face).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 from scipy.spatial import cKDTree
 
-from flightlog import DefectsTruth, DefectTruth, FlightLog, Trajectory
+from flightlog import CameraCalibration, DefectsTruth, DefectTruth, FlightLog, Trajectory
 from registration.config import RegionConfig
 from registration.pipeline import RegistrationResult
 from registration.vote import ViewRecord
@@ -75,6 +82,7 @@ class Match:
     volume_rel_error: float | None = None
     length_rel_error: float | None = None
     width_error_m: float | None = None
+    pose_shift_m: float | None = None  # the trajectory's share of the position error (module docstring)
 
 
 @dataclass
@@ -120,6 +128,18 @@ def _points(d: DefectTruth) -> np.ndarray:
     if d.kind == "crack" and d.polylines_world:
         return np.concatenate([np.asarray(p, float).reshape(-1, 3) for p in d.polylines_world])
     return np.asarray(d.centroid_world, float).reshape(1, 3)
+
+
+def _tangents(d: DefectTruth) -> np.ndarray | None:
+    """Unit tangents (N, 3) of a crack's polylines at `_points(d)`; None for a spall."""
+    if d.kind != "crack" or not d.polylines_world:
+        return None
+    out = []
+    for p in d.polylines_world:
+        p = np.asarray(p, float).reshape(-1, 3)
+        t = np.gradient(p, axis=0) if len(p) > 1 else np.zeros_like(p)
+        out.append(t / np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-12))
+    return np.concatenate(out)
 
 
 def seen_length_m(d: DefectTruth, seen_tree: cKDTree, tol_m: float) -> float:
@@ -191,6 +211,58 @@ def _groundtruth(flight: FlightLog | None) -> Trajectory | None:
     return flight.groundtruth.trajectory if flight is not None and flight.has_groundtruth else None
 
 
+def pose_shift_m(
+    d: DefectTruth,
+    views: list[ViewRecord],
+    groundtruth: Trajectory,
+    T_body_cam: np.ndarray,
+    cam: CameraCalibration,
+    T_true_world: np.ndarray,
+    max_incidence_deg: float = 60.0,
+) -> float | None:
+    """The in-plane shift (m) the views' estimated poses put on the true defect `d` (module
+    docstring): the norm of the median over the views of each view's median shift of the defect's
+    points (for a crack: across it) that lie in its image and face it within `max_incidence_deg`
+    (grazing rays turn small angular errors into long shifts); None when no view sees one within
+    the ground truth's time span."""
+    X, tangent = _points(d), _tangents(d)
+    n = np.asarray(d.normal_world, float)
+    n = n / np.linalg.norm(n)
+    t0, t1 = int(groundtruth.t_ns[0]), int(groundtruth.t_ns[-1])
+    shifts = []
+    for v in views:
+        if not t0 <= v.t_ns <= t1:
+            continue
+        T_true = groundtruth.interpolate(np.array([v.t_ns])).matrices()[0] @ T_body_cam
+        p_cam = (X - T_true[:3, 3]) @ T_true[:3, :3]
+        to_cam = T_true[:3, 3] - X
+        facing = to_cam @ n >= np.cos(np.radians(max_incidence_deg)) * np.linalg.norm(to_cam, axis=1)
+        front = (p_cam[:, 2] > 1e-3) & facing
+        if not front.any():
+            continue
+        px = cam.project(p_cam[front])
+        inside = (px[:, 0] >= 0) & (px[:, 0] < cam.width) & (px[:, 1] >= 0) & (px[:, 1] < cam.height)
+        if not inside.any():
+            continue
+        keep = np.flatnonzero(front)[inside]
+        p_cam, Xv = p_cam[keep], X[keep]
+        T_est = T_true_world @ v.T_world_cam
+        rays = (p_cam / np.linalg.norm(p_cam, axis=1, keepdims=True)) @ T_est[:3, :3].T
+        o = T_est[:3, 3]
+        denom = rays @ n
+        ok = np.abs(denom) > 1e-6
+        if not ok.any():
+            continue
+        hit = o + ((Xv[ok] - o) @ n / denom[ok])[:, None] * rays[ok]
+        e = hit - Xv[ok]
+        e = e - np.outer(e @ n, n)
+        if tangent is not None:  # a crack's position error is the offset across it
+            t = tangent[keep][ok]
+            e = e - (e * t).sum(axis=1, keepdims=True) * t
+        shifts.append(np.median(e, axis=0))
+    return float(np.linalg.norm(np.median(shifts, axis=0))) if shifts else None
+
+
 def evaluate(
     result: RegistrationResult,
     truth: DefectsTruth,
@@ -218,6 +290,15 @@ def evaluate(
     if max_gsd is not None:
         near_views = views_within_gsd(result.views, len(s), result.focal_px, max_gsd)
         seen = classified & (near_views >= cfg.min_views)
+    shift_of = None
+    if T is not None and flight is not None:
+        cam = flight.camera(result.camera)
+        views_by_index = {v.index: v for v in result.views}
+
+        def shift_of(d: DefectTruth, reg) -> float | None:
+            views = [views_by_index[i] for i in reg.best_views if i in views_by_index]
+            return pose_shift_m(d, views, gt, cam.T_body_cam, cam, T)
+
     seen_tree = cKDTree(verts[seen]) if seen.any() else None
     any_gsd_tree = cKDTree(verts[classified]) if classified.any() else None
     region_hits: dict[str, list[tuple[float, object]]] = {}
@@ -242,6 +323,7 @@ def evaluate(
         if m.found:
             reg = max(region_hits[d.id], key=lambda t: t[0])[1]
             m.region_id = reg.id
+            m.pose_shift_m = shift_of(d, reg) if shift_of is not None else None
             c_frame = _moved(M, reg.centroid_world)
             if d.kind == "spalling":
                 true_c = np.asarray(d.centroid_world)
@@ -335,6 +417,7 @@ def summarize(ev: Evaluation) -> dict:
             "position_error_m_max": _stat([m.position_error_m for m in found], np.max),
             "world_position_error_m_median": _stat([m.world_position_error_m for m in found], np.median),
             "world_position_error_m_max": _stat([m.world_position_error_m for m in found], np.max),
+            "pose_shift_m_median": _stat([m.pose_shift_m for m in found], np.median),
         }
         for name in ("area", "max_depth", "mean_depth", "volume", "length"):
             vals = [getattr(m, f"{name}_rel_error") for m in found]
@@ -342,4 +425,5 @@ def summarize(ev: Evaluation) -> dict:
             k[f"{name}_rel_error_bias"] = _stat(vals, np.median)
         k["width_error_m_median"] = _stat([m.width_error_m for m in found], np.median)
         out[kind] = k
+    out["matches"] = [asdict(m) for m in ev.matches]  # per true defect
     return out

@@ -65,6 +65,7 @@ class RegistrationResult:
     depth_steps: list[DepthStepFinding] = field(default_factory=list)  # geometric findings
     edge_cells: EdgeCells | None = None
     focal_px: float | None = None  # the views' camera focal length (px): a view's GSD at a cell is range / it
+    camera: str = "cam0"  # the log's camera the views are of
 
     def cell_probability(self) -> np.ndarray:
         """(N,) voted probability of each cell's decided class (0 where undecided)."""
@@ -175,6 +176,7 @@ def register(
         found_steps,
         edge_cells,
         float(frames.cam.intrinsics[0]),
+        cfg.camera,
     )
 
 

@@ -56,6 +56,9 @@ def results_table(evaluation: Path, registration: Path) -> Table | None:
                 map_m, world_m = s.get("position_error_m_median"), s.get("world_position_error_m_median")
                 label = f"{kind} position error, map / world (median)"
                 table.add_row(label, f"{_mm(map_m)} / {_mm(world_m)}")
+                shift_m = s.get("pose_shift_m_median")
+                if shift_m is not None:
+                    table.add_row(f"{kind} shift from the trajectory alone (median)", _mm(shift_m))
             if s.get("beyond_planned_gsd"):
                 table.add_row(
                     f"{kind} seen only beyond the planned GSD: found / seen",

@@ -96,3 +96,49 @@ def test_the_planned_standoff_comes_from_the_mission_plan(tmp_path):
     path.write_text(json.dumps(plan)[:-20])
     with pytest.raises(PlanFileError, match=r"mission\.plan"):
         plan_standoff_m(path)
+
+
+def _looking_down(p_world, tilt_about_x_deg: float = 0.0) -> np.ndarray:
+    """A camera pose above the face z = 0, looking down at it (camera x along world x)."""
+    from scipy.spatial.transform import Rotation
+
+    T = np.eye(4)
+    tilt = Rotation.from_euler("x", tilt_about_x_deg, degrees=True).as_matrix()
+    T[:3, :3] = tilt @ np.diag([1.0, -1.0, -1.0])
+    T[:3, 3] = p_world
+    return T
+
+
+def test_the_trajectory_share_of_a_position_error_is_the_shift_its_poses_put_on_the_defect():
+    """A view's estimated pose moved along the face by 3 cm puts the defect's texture 3 cm off (a
+    crack's only across it), a 1 degree tilt at 2 m 3.5 cm; a view from behind the face sees none."""
+    from flightlog import CameraCalibration, Trajectory
+    from registration.evaluate import pose_shift_m
+
+    cam = CameraCalibration(np.eye(4), (200, 160), (150.0, 150.0, 100.0, 80.0))
+    spall = DefectTruth("s", "spalling", "pier1", [0.5, 0, 0], [0, 0, 1], 0.01, 0.1)
+    crack = _crack(1.0)  # along x through (0.5, 0, 0)
+    true_pose = _looking_down([0.5, 0.0, 2.0])
+    gt = Trajectory.from_matrices(np.array([0, 10**9]), np.stack([true_pose, true_pose]))
+
+    def shift(d, T_est, T_true=true_pose):
+        truth = Trajectory.from_matrices(np.array([0, 10**9]), np.stack([T_true, T_true]))
+        view = _view(0, [], [])
+        view.t_ns, view.T_world_cam = 5 * 10**8, T_est
+        return pose_shift_m(d, [view], truth, np.eye(4), cam, np.eye(4))
+
+    assert shift(spall, true_pose) == pytest.approx(0.0, abs=1e-9)
+    assert shift(crack, true_pose) == pytest.approx(0.0, abs=1e-9)
+    across = _looking_down([0.5, 0.03, 2.0])
+    along = _looking_down([0.53, 0.0, 2.0])
+    assert shift(spall, across) == pytest.approx(0.03, abs=1e-6)
+    assert shift(spall, along) == pytest.approx(0.03, abs=1e-6)
+    assert shift(crack, across) == pytest.approx(0.03, abs=1e-6)
+    assert shift(crack, along) == pytest.approx(0.0, abs=1e-6)
+    assert shift(spall, _looking_down([0.5, 0.0, 2.0], 1.0)) == pytest.approx(
+        2.0 * np.tan(np.radians(1.0)), rel=1e-3
+    )
+    behind = _looking_down([0.5, 0.0, -2.0])
+    behind[:3, :3] = behind[:3, :3] @ np.diag([1.0, -1.0, -1.0])  # looking up at the face's back
+    assert shift(spall, behind, behind) is None
+    assert pose_shift_m(spall, [], gt, np.eye(4), cam, np.eye(4)) is None

@@ -91,7 +91,6 @@ def test_oracle_registration_meets_targets(scan_log, tmp_path):
         if m.kind == "spalling" and m.found and m.in_scope:
             assert m.position_error_m <= 0.05  # map-relative
             assert 0.05 < m.world_position_error_m < 1.5  # absolute: the GPS bias is in it
-            print("DBG", m)
             assert abs(m.area_rel_error) <= 0.06
             assert abs(m.max_depth_rel_error) <= 0.24
             assert abs(m.volume_rel_error) <= 0.19
