@@ -41,7 +41,11 @@ def plan_cmd(
     firmware: Annotated[str | None, typer.Option(help="ardupilot | px4")] = None,
     config: Annotated[Path | None, typer.Option(help="YAML with planner/vehicle/link sections")] = None,
     preset: Annotated[
-        str | None, typer.Option(help="planner preset (flight/config.py): full, or demo (a short flight)")
+        str | None,
+        typer.Option(
+            help="planner preset (flight/config.py): full, or demo (a short flight); "
+            "replaces --config's planner section"
+        ),
     ] = None,
     elements: Annotated[
         list[str] | None,
