@@ -15,10 +15,12 @@ Presets (`planner: {preset: demo}`, `bridgescan plan --preset demo`; fields give
 preset override it):
 
 - `full` (the default): every surface of the structure.
-- `demo`: the end-to-end demo's short flight (in the SITL on the sim's default bridge: 103 s
-  armed, 99 s airborne, 92 m flown, 2240 stereo pairs at 20 Hz; `bridgescan simulate --preset
-  demo`): the four faces of pier1 between 0.6 and 2.6 m up, in three
-  structure-scan loops at 1.5 m/s, and the first loop flown again at the end, so the flight sees
+- `demo`: the end-to-end demo's short flight (in the SITL on the sim's default bridge: 123 s
+  armed, 120 s airborne, 114 m flown, 2640 stereo pairs at 20 Hz; `bridgescan simulate --preset
+  demo`): the four faces of pier1 from the ground to 2.6 m up (its foot too, where it meets
+  the ground), in four structure-scan loops at 1.5 m/s (the lowest at 0.51 m, just above the
+  altitude limit),
+  and the first loop flown again at the end, so the flight sees
   its start again and loop closure has something to close (each loop also comes back round
   to where it began, 0.7 m lower). An underside pass does not fit in that time: the cap's
   underside is 5 m up, and the deck's 7 m.
@@ -74,7 +76,7 @@ PLANNER_PRESETS: dict[str, dict[str, Any]] = {
     "demo": {
         "elements": ["pier1"],
         "faces": ["walls"],
-        "heights_m": (0.6, 2.6),
+        "heights_m": (0.0, 2.6),
         "revisit_first_layer": True,
         "inspection_speed_m_s": 1.5,
         "corner_step_deg": 45.0,

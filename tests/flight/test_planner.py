@@ -290,8 +290,9 @@ def test_demo_preset_is_a_short_flight_that_revisits(default_bridge, tmp_path):
 
     cfg = FlightConfig(planner=PlannerConfig.from_preset("demo"))
     plan = plan_inspection(default_bridge, sim_stereo_camera(), cfg)
-    assert len(plan.sorties) == 1 and 60.0 <= plan.time_s <= 180.0
+    assert len(plan.sorties) == 1 and 60.0 <= plan.time_s <= 210.0  # four loops and the revisit
     assert plan.coverage.coverage_of_total >= 0.95
+    assert plan.coverage.cells.p[:, 2].min() < 0.2  # down to the pier's foot
     assert {plan.coverage.surfaces[i].element for i in plan.coverage.cells.surface} == {"pier1"}
     scans = [p for p in plan.passes if p.group == "scan:pier1"]
     assert len(scans) >= 4 and all(p.closed for p in scans)  # loops round the pier
