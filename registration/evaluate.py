@@ -33,9 +33,9 @@ Two frames (`Evaluation.summary["frames"]` says which is which):
 The trajectory's share of a found defect's map-relative position error (`pose_shift_m`): where
 the estimated camera poses put the defect's texture. Each of the region's best views sees the true
 defect (spall centroid, crack polyline vertices) through its true pose; the same pixels cast with
-the estimated pose (in the map frame) land on the defect's plane shifted along it; the mean shift
-over the views is what no registration of those images can remove (the map, built with the same
-poses, shows no such shift on a flat face).
+the estimated pose (in the map frame) land on the defect's plane shifted along it; the median
+shift over the views is what no registration of those images can remove (the map, built with the
+same poses, shows no such shift on a flat face).
 """
 
 from __future__ import annotations
