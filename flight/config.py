@@ -19,9 +19,8 @@ preset override it):
   armed, 120 s airborne, 114 m flown, 2640 stereo pairs at 20 Hz; `bridgescan simulate --preset
   demo`): the four faces of pier1 from the ground to 2.6 m up (its foot too, where it meets
   the ground), in four structure-scan loops at 1.5 m/s (the lowest at 0.51 m, just above the
-  altitude limit),
-  and the first loop flown again at the end, so the flight sees
-  its start again and loop closure has something to close (each loop also comes back round
+  altitude limit), and the first loop flown again at the end, so the flight sees its start
+  again and loop closure has something to close (each loop also comes back round
   to where it began, 0.7 m lower). An underside pass does not fit in that time: the cap's
   underside is 5 m up, and the deck's 7 m.
 """
