@@ -89,7 +89,7 @@ def _fly(url: str, sitl: Sitl) -> None:
         act.set_takeoff_altitude(10.0)
         act.takeoff()
         _wait(lambda: tel.position().relative_altitude_m > 9.0, 60, "take-off to 10 m")
-        assert tel.in_air()
+        _wait(tel.in_air, 3, "in the air (EXTENDED_SYS_STATE)")
 
         lat0, lon0 = home.latitude_deg, home.longitude_deg
         items = [
@@ -140,7 +140,9 @@ def _fly(url: str, sitl: Sitl) -> None:
 
         act.return_to_launch()
         _wait(lambda: not tel.armed(), 180, "landed and disarmed")
-        assert not tel.in_air()
+        # HEARTBEAT (armed) and EXTENDED_SYS_STATE (in air) are separate 1 Hz streams, so the
+        # landed state may reach MAVSDK up to a period after the disarm.
+        _wait(lambda: not tel.in_air(), 3, "on the ground (EXTENDED_SYS_STATE)")
         sim = sitl.simulation
         assert np.hypot(*(sim.vehicle.p_world[:2] - sim.autopilot.home_world[:2])) < 2.0
 
