@@ -4,8 +4,11 @@ Matching rule:
 - A true defect is *in scope* when it is measurable at the flown GSD (spall extent >= 5 cm, crack
   max width >= 1 mm) and *in view at the planned GSD*: a spall's centroid lies within `view_tol_m`
   (plus its depth: the centroid is on the original surface, the map there is the cavity's floor)
-  of a *seen* map cell; for a crack, at least `min_crack_in_view_m` of its polylines (the shortest
-  crack registration reports) lies within `view_tol_m` of seen cells. A cell is seen when at least
+  of a *seen* map cell, or seen cells cover at least `min_opening_seen` of its opening (points
+  inside its outline within `opening_cover_m`, along the face, of a seen cell within its depth plus
+  `view_tol_m` of the face: a map locally shifted by the trajectory still shows it); for a crack,
+  at least `min_crack_in_view_m` of its polylines (the shortest crack registration reports) lies
+  within `view_tol_m` of seen cells. A cell is seen when at least
   `min_views` views classified it and at least `min_views` views hit it at a GSD (range / focal
   length) no coarser than `max_gsd_factor` x the planned GSD (the mission plan's standoff / the
   focal length); a log without a plan has no GSD limit. Defects in view only beyond that GSD (seen
@@ -44,6 +47,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
+from matplotlib.path import Path as MplPath
 from scipy.spatial import cKDTree
 
 from flightlog import CameraCalibration, DefectsTruth, DefectTruth, FlightLog, Trajectory
@@ -64,6 +68,8 @@ class EvaluationConfig:
     # seen cells need views no coarser than this x the planned GSD (None: any GSD); the planner
     # flies at its standoff and accepts views to 1/standoff_fraction (1.18) x it on the optical axis
     max_gsd_factor: float | None = 1.5
+    min_opening_seen: float = 0.5  # a spall whose opening is seen this much is in view
+    opening_cover_m: float = 0.015  # a seen cell covers the opening this far around it (1.5 voxels)
 
 
 @dataclass
@@ -152,6 +158,35 @@ def seen_length_m(d: DefectTruth, seen_tree: cKDTree, tol_m: float) -> float:
     return total
 
 
+def opening_seen_fraction(
+    d: DefectTruth, seen_tree: cKDTree, cfg: EvaluationConfig, step_m: float = 0.005
+) -> float:
+    """Share of a spall's opening (a `step_m` grid inside its outline) within `opening_cover_m`,
+    along the face, of a seen cell no farther from the face than its depth plus `view_tol_m`."""
+    if len(d.outline_world) < 3:
+        return 0.0
+    c, n = np.asarray(d.centroid_world, float), np.asarray(d.normal_world, float)
+    u = np.cross(n, [0.0, 0.0, 1.0] if abs(n[2]) < 0.9 else [1.0, 0.0, 0.0])
+    u /= np.linalg.norm(u)
+    v = np.cross(n, u)
+    outline = (np.asarray(d.outline_world, float) - c) @ np.stack([u, v], axis=1)
+    lo, hi = outline.min(axis=0), outline.max(axis=0)
+    g = np.stack(np.meshgrid(np.arange(lo[0], hi[0], step_m), np.arange(lo[1], hi[1], step_m)), -1).reshape(
+        -1, 2
+    )
+    g = g[MplPath(outline).contains_points(g)]
+    if len(g) == 0:
+        return 0.0
+    reach = float(np.max(np.linalg.norm(outline, axis=1))) + cfg.opening_cover_m
+    near = seen_tree.data[seen_tree.query_ball_point(c, reach + (d.max_depth_m or 0.0) + cfg.view_tol_m)]
+    off = near - c
+    near = off[np.abs(off @ n) <= (d.max_depth_m or 0.0) + cfg.view_tol_m]
+    if len(near) == 0:
+        return 0.0
+    dist, _ = cKDTree(near @ np.stack([u, v], axis=1)).query(g)
+    return float(np.mean(dist <= cfg.opening_cover_m))
+
+
 def in_view(d: DefectTruth, seen_tree: cKDTree | None, cfg: EvaluationConfig) -> bool:
     """Whether a true defect lies on the map where enough views classified it (module docstring)."""
     if seen_tree is None:
@@ -160,7 +195,9 @@ def in_view(d: DefectTruth, seen_tree: cKDTree | None, cfg: EvaluationConfig) ->
         return seen_length_m(d, seen_tree, cfg.view_tol_m) >= cfg.min_crack_in_view_m
     # a spall's centroid is on the original surface; the map there is the cavity's floor
     tol = cfg.view_tol_m + ((d.max_depth_m or 0.0) if d.kind == "spalling" else 0.0)
-    return bool(np.any(seen_tree.query(_points(d))[0] <= tol))
+    if np.any(seen_tree.query(_points(d))[0] <= tol):
+        return True
+    return d.kind == "spalling" and opening_seen_fraction(d, seen_tree, cfg) >= cfg.min_opening_seen
 
 
 def plan_standoff_m(path: Path | None) -> float | None:

@@ -57,6 +57,39 @@ def test_a_spall_is_in_view_within_its_depth_of_the_map():
     assert not in_view(spall, cells, cfg)
 
 
+def _round_spall(x_m: float, radius_m: float = 0.06) -> DefectTruth:
+    a = np.linspace(0, 2 * np.pi, 32, endpoint=False)
+    outline = np.stack([x_m + radius_m * np.cos(a), radius_m * np.sin(a), np.zeros_like(a)], axis=1)
+    return DefectTruth(
+        "s", "spalling", "pier1", [x_m, 0, 0], [0, 0, 1], np.pi * radius_m**2, 2 * radius_m,
+        outline_world=outline.tolist(), max_depth_m=0.01,
+    )  # fmt: skip
+
+
+def _face_without_disc(radius_m: float) -> cKDTree:
+    """Seen cells on a 1 cm grid of the face, none within `radius_m` of the origin."""
+    xs, ys = np.meshgrid(np.arange(-0.15, 0.151, 0.01), np.arange(-0.15, 0.151, 0.01))
+    keep = np.hypot(xs, ys) >= radius_m
+    return cKDTree(np.stack([xs[keep], ys[keep], np.zeros(keep.sum())], axis=1))
+
+
+def test_a_spall_is_in_view_where_the_map_shows_most_of_its_opening():
+    """A 12 cm spall whose map has a hole over its middle (its floor unmapped, or the map shifted
+    by the trajectory) is in view when the cells around cover most of its opening; cells around
+    its rim only do not make it so."""
+    cfg = EvaluationConfig()
+    spall = _round_spall(0.0)
+    holed = _face_without_disc(0.045)  # cells 1.5 cm around cover 61% of the opening
+    assert holed.query(spall.centroid_world)[0] > cfg.view_tol_m + spall.max_depth_m
+    assert not in_view(spall, holed, EvaluationConfig(min_opening_seen=1.1))  # the centroid rule alone
+    assert in_view(spall, holed, cfg)
+    rim = _face_without_disc(0.065)  # cells beyond its outline: they cover 11% of it
+    assert not in_view(spall, rim, cfg)
+    assert in_view(spall, rim, EvaluationConfig(min_opening_seen=0.1))
+    above = cKDTree(holed.data + np.array([0.0, 0.0, 0.05]))  # 5 cm off the face: another surface
+    assert not in_view(spall, above, cfg)
+
+
 def _view(index: int, cells: list[int], range_m: list[float]) -> ViewRecord:
     return ViewRecord(
         index,
