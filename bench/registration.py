@@ -29,6 +29,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -60,7 +61,10 @@ _spec.loader.exec_module(_scans)
 # previous default), "relief-unsplit": one crack per group of windows, however far apart its crack
 # pixels lie (`RegionConfig.crack_split_gap_m` None; the previous default), "relief-near": depth
 # fused to 2.5 m instead of 3 m (`DepthConfig.max_depth_m`), "relief-far": to 4 m (the previous
-# default))
+# default); on request with either evidence, "relief-lr-full": the left-right check over the
+# right image's full width, so the left image's last columns kept
+# (`SgbmConfig.full_width_lr_check`), "relief-padded-left": that and the left image's first
+# columns matched too (`SgbmConfig.match_left_edge`))
 ORACLE_CONFIGS = (
     "gt",
     "stereo",
@@ -72,6 +76,8 @@ ORACLE_CONFIGS = (
 )
 CONFIGS = (
     *ORACLE_CONFIGS,
+    "relief-lr-full",
+    "relief-padded-left",
     "relief-grown",
     "relief-hysteresis",
     "relief-any-facing",
@@ -94,38 +100,49 @@ def map_rms_m(result, world, T_true_world: np.ndarray | None) -> float:
     return float(np.sqrt(np.mean(d**2)))
 
 
+# What each configuration changes from the shipped RegistrationConfig (dotted field paths).
+VARIANTS: dict[str, dict[str, object]] = {
+    "gt": {"depth.source": "groundtruth", "relief.enabled": False},
+    "stereo": {"relief.enabled": False},
+    "relief": {},
+    "relief-single": {"relief.sweep.refine_patch_m": None, "relief.sweep.smooth_px": 5},
+    "relief-unchecked": {"relief.sweep.agree_rel": 1e6},
+    "relief-aligned": {"relief.sweep.align_max_m": 0.05},
+    "relief-stereo": {"relief.source": "stereo"},
+    "relief-lr-full": {"depth.stereo.sgbm.full_width_lr_check": True},
+    "relief-padded-left": {
+        "depth.stereo.sgbm.full_width_lr_check": True,
+        "depth.stereo.sgbm.match_left_edge": True,
+    },
+    "relief-grown": {"relief.segment_grow_fraction": 0.5},
+    "relief-hysteresis": {"measure.spall_seg_k_sigma_low": 2.0},
+    "relief-any-facing": {"structure.max_normal_angle_deg": None},
+    "relief-unsplit": {"regions.crack_split_gap_m": None},
+    "relief-near": {"depth.max_depth_m": 2.5},
+    "relief-far": {"depth.max_depth_m": 4.0},
+    "plain-vote": {
+        "vote.incidence_weight_exp": 0.0,
+        "measure.crack_seg_valley_share": 0.0,
+        "regions.cut_needs_mean_vote": (),
+    },
+}
+assert set(VARIANTS) == set(CONFIGS)
+
+
 def config(name: str, frame_step: int = 1):
+    """The shipped RegistrationConfig with `VARIANTS[name]` applied."""
     from registration import RegistrationConfig
 
     cfg = RegistrationConfig()
     cfg.depth.frame_step = frame_step
-    cfg.depth.source = "groundtruth" if name == "gt" else "stereo"
-    cfg.relief.enabled = name.startswith("relief") or name == "plain-vote"
-    if name == "relief-stereo":
-        cfg.relief.source = "stereo"
-    if name == "relief-single":
-        cfg.relief.sweep.refine_patch_m = None
-        cfg.relief.sweep.smooth_px = 5
-    if name == "relief-unchecked":
-        cfg.relief.sweep.agree_rel = 1e6
-    if name == "relief-grown":
-        cfg.relief.segment_grow_fraction = 0.5
-    if name == "relief-hysteresis":
-        cfg.measure.spall_seg_k_sigma_low = 2.0
-    if name == "relief-any-facing":
-        cfg.structure.max_normal_angle_deg = None
-    if name == "relief-near":
-        cfg.depth.max_depth_m = 2.5
-    if name == "relief-far":
-        cfg.depth.max_depth_m = 4.0
-    if name == "relief-unsplit":
-        cfg.regions.crack_split_gap_m = None
-    if name == "relief-aligned":
-        cfg.relief.sweep.align_max_m = 0.05
-    if name == "plain-vote":
-        cfg.vote.incidence_weight_exp = 0.0
-        cfg.measure.crack_seg_valley_share = 0.0
-        cfg.regions.cut_needs_mean_vote = ()
+    for path, value in VARIANTS[name].items():
+        *parents, leaf = path.split(".")
+        node = cfg
+        for attr in parents:
+            node = getattr(node, attr)
+        if not hasattr(node, leaf):
+            raise AttributeError(f"bench config {name!r}: no field {path!r}")
+        setattr(node, leaf, value)
     return cfg
 
 
@@ -196,6 +213,8 @@ def row(label: str, name: str, result, ev, world) -> dict:
         "s_fusion": t["fusion"],
         "s_defects": t["defects"],
         "s_geometric": t["geometric"],
+        # per true defect (registration.evaluate.Match), for reading a figure back to its defects
+        "matches": [asdict(m) for m in ev.matches],
     }
 
 

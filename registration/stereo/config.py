@@ -25,6 +25,15 @@ class SgbmConfig(BaseModel):
     speckle_range_px: int = 2
     pre_filter_cap: int = 63
     mode: Literal["sgbm", "hh", "3way", "hh4"] = "sgbm"
+    # OpenCV leaves an image's first min + num columns unmatched: the left image's first columns,
+    # and, through the left-right check (the right image's disparities), its last ones. Padding
+    # the pair matches them (`full_width_lr_check`: the right image's, `match_left_edge`: the
+    # left's). Both off: on three flown demos the right band (0.08 -> 0.31 of its pixels valid)
+    # left the map's RMS as it was (+0.0-0.4 mm), spall figures mixed and crack widths worse on
+    # two; the left band's new depth had 2-3x the gross errors of the image's middle, and more
+    # false regions (bench configs relief-lr-full, relief-padded-left; README).
+    full_width_lr_check: bool = False
+    match_left_edge: bool = False
 
     @field_validator("num_disparities_px")
     @classmethod

@@ -44,20 +44,31 @@ class SgbmMatcher:
             mode=_MODES[c.mode],
         )
 
-    def _compute(self, left: np.ndarray, right: np.ndarray) -> np.ndarray:
-        raw = self._sgbm.compute(left, right)  # int16, disparity * 16
+    def _compute(self, left: np.ndarray, right: np.ndarray, full_width: bool) -> np.ndarray:
+        """Disparity of `left`'s pixels; `full_width`: its first min + num columns too, by padding
+        (pixels whose match would fall outside `right` stay NaN)."""
+        pad = self.cfg.min_disparity_px + self.cfg.num_disparities_px if full_width else 0
+        if pad > 0:
+            left = cv2.copyMakeBorder(left, 0, 0, pad, 0, cv2.BORDER_REPLICATE)
+            right = cv2.copyMakeBorder(right, 0, 0, pad, 0, cv2.BORDER_REPLICATE)
+        raw = self._sgbm.compute(left, right)[:, pad:]  # int16, disparity * 16
         disp = raw.astype(np.float32) / 16.0
         disp[raw < self.cfg.min_disparity_px * 16] = np.nan
+        if pad > 0:  # the match would lie in the padding, outside the other image
+            disp[np.arange(disp.shape[1], dtype=np.float32)[None, :] < disp] = np.nan
         return disp
 
     def left_disparity(self, left_rect: np.ndarray, right_rect: np.ndarray) -> np.ndarray:
         _check_pair(left_rect, right_rect)
-        return self._compute(left_rect, right_rect)
+        return self._compute(left_rect, right_rect, self.cfg.match_left_edge)
 
     def right_disparity(self, left_rect: np.ndarray, right_rect: np.ndarray) -> np.ndarray:
         """Disparity of the right image's pixels (match at x + d in the left), by matching mirrored images."""
         _check_pair(left_rect, right_rect)
-        return self._compute(right_rect[:, ::-1].copy(), left_rect[:, ::-1].copy())[:, ::-1].copy()
+        mirrored = self._compute(
+            right_rect[:, ::-1].copy(), left_rect[:, ::-1].copy(), self.cfg.full_width_lr_check
+        )
+        return mirrored[:, ::-1].copy()
 
 
 def left_right_difference(disp_left: np.ndarray, disp_right: np.ndarray) -> np.ndarray:

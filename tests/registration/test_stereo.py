@@ -12,7 +12,13 @@ import pytest
 from flightlog import FlightLog, read_gray
 from registration.depth_error.synthetic import Photometry, TexturedRect, concrete_texture, render_view
 from registration.depth_error.targets import RigConfig, RigError, true_rig
-from registration.stereo import ConfidenceConfig, StereoConfig, StereoDepthEstimator, StereoRectifier
+from registration.stereo import (
+    ConfidenceConfig,
+    SgbmConfig,
+    StereoConfig,
+    StereoDepthEstimator,
+    StereoRectifier,
+)
 
 # A rig with a visibly rotated right camera and strong distortion, used as its own calibration.
 RIG = RigConfig(
@@ -90,6 +96,37 @@ def test_depth_of_a_slanted_plane(slanted):
     cloud, gray = depth.points_in_left_m(min_confidence=0.2)
     assert len(cloud) == len(gray) > 1000
     assert np.median(np.abs(cloud @ normal - normal @ np.array([0.0, 0.0, 2.0]))) < 0.02
+
+
+def test_image_edge_columns_are_matched_on_request(rig, slanted):
+    """SGBM leaves an image's first min + num columns unmatched. Matching the right image over its
+    full width keeps the left image's last columns through the left-right check; padding the left
+    image matches its first columns; both about as well as the columns beside them."""
+    _est, cropped, view, _normal = slanted
+    left, right = _render(_plane_scene(2.0, np.deg2rad(25))[0], *rig)[1:]
+
+    def depth(**sgbm):
+        return StereoDepthEstimator.for_min_depth(*rig, 1.0, StereoConfig(sgbm=SgbmConfig(**sgbm))).compute(
+            left, right
+        )
+
+    n = _est.cfg.sgbm.num_disparities_px
+    known = view.depth_m > 0
+    w = known.shape[1]
+
+    def valid_share(d, band: slice) -> float:
+        on_left = d.on_left_image()
+        ok = (on_left.valid & known)[:, band]
+        rel = (on_left.depth_m[:, band][ok] - view.depth_m[:, band][ok]) / view.depth_m[:, band][ok]
+        assert not ok.any() or np.median(np.abs(rel)) < 0.025
+        return ok.sum() / known[:, band].sum()
+
+    right_band, left_band = slice(w - n, w), slice(n, 2 * n)
+    full = depth(full_width_lr_check=True)
+    assert valid_share(full, right_band) > valid_share(cropped, right_band) + 0.15
+    assert valid_share(full, left_band) == valid_share(cropped, left_band)
+    padded = depth(full_width_lr_check=True, match_left_edge=True)
+    assert valid_share(padded, left_band) > valid_share(full, left_band) + 0.3
 
 
 def test_confidence_follows_texture(rig):
