@@ -248,11 +248,21 @@ def _groundtruth(flight: FlightLog | None) -> Trajectory | None:
     return flight.groundtruth.trajectory if flight is not None and flight.has_groundtruth else None
 
 
+def true_camera_poses(
+    views: list[ViewRecord], groundtruth: Trajectory, T_body_cam: np.ndarray
+) -> dict[int, np.ndarray]:
+    """T_world_cam (4, 4) of each view within the ground truth's time span, by view index."""
+    inside = [v for v in views if groundtruth.t_ns[0] <= v.t_ns <= groundtruth.t_ns[-1]]
+    if not inside:
+        return {}
+    T = groundtruth.interpolate(np.array([v.t_ns for v in inside])).matrices() @ T_body_cam
+    return {v.index: T[k] for k, v in enumerate(inside)}
+
+
 def pose_shift_m(
     d: DefectTruth,
     views: list[ViewRecord],
-    groundtruth: Trajectory,
-    T_body_cam: np.ndarray,
+    true_T_world_cam: dict[int, np.ndarray],
     cam: CameraCalibration,
     T_true_world: np.ndarray,
     max_incidence_deg: float = 60.0,
@@ -260,17 +270,16 @@ def pose_shift_m(
     """The in-plane shift (m) the views' estimated poses put on the true defect `d` (module
     docstring): the norm of the median over the views of each view's median shift of the defect's
     points (for a crack: across it) that lie in its image and face it within `max_incidence_deg`
-    (grazing rays turn small angular errors into long shifts); None when no view sees one within
-    the ground truth's time span."""
+    (grazing rays turn small angular errors into long shifts). `true_T_world_cam`: the views' true
+    poses by index (`true_camera_poses`); None when no view with one sees the defect."""
     X, tangent = _points(d), _tangents(d)
     n = np.asarray(d.normal_world, float)
     n = n / np.linalg.norm(n)
-    t0, t1 = int(groundtruth.t_ns[0]), int(groundtruth.t_ns[-1])
     shifts = []
     for v in views:
-        if not t0 <= v.t_ns <= t1:
+        T_true = true_T_world_cam.get(v.index)
+        if T_true is None:
             continue
-        T_true = groundtruth.interpolate(np.array([v.t_ns])).matrices()[0] @ T_body_cam
         p_cam = (X - T_true[:3, 3]) @ T_true[:3, :3]
         to_cam = T_true[:3, 3] - X
         facing = to_cam @ n >= np.cos(np.radians(max_incidence_deg)) * np.linalg.norm(to_cam, axis=1)
@@ -331,10 +340,11 @@ def evaluate(
     if T is not None and flight is not None:
         cam = flight.camera(result.camera)
         views_by_index = {v.index: v for v in result.views}
+        true_poses = true_camera_poses(result.views, gt, cam.T_body_cam)
 
         def shift_of(d: DefectTruth, reg) -> float | None:
             views = [views_by_index[i] for i in reg.best_views if i in views_by_index]
-            return pose_shift_m(d, views, gt, cam.T_body_cam, cam, T)
+            return pose_shift_m(d, views, true_poses, cam, T)
 
     seen_tree = cKDTree(verts[seen]) if seen.any() else None
     any_gsd_tree = cKDTree(verts[classified]) if classified.any() else None

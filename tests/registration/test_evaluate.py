@@ -146,7 +146,7 @@ def test_the_trajectory_share_of_a_position_error_is_the_shift_its_poses_put_on_
     """A view's estimated pose moved along the face by 3 cm puts the defect's texture 3 cm off (a
     crack's only across it), a 1 degree tilt at 2 m 3.5 cm; a view from behind the face sees none."""
     from flightlog import CameraCalibration, Trajectory
-    from registration.evaluate import pose_shift_m
+    from registration.evaluate import pose_shift_m, true_camera_poses
 
     cam = CameraCalibration(np.eye(4), (200, 160), (150.0, 150.0, 100.0, 80.0))
     spall = DefectTruth("s", "spalling", "pier1", [0.5, 0, 0], [0, 0, 1], 0.01, 0.1)
@@ -158,7 +158,9 @@ def test_the_trajectory_share_of_a_position_error_is_the_shift_its_poses_put_on_
         truth = Trajectory.from_matrices(np.array([0, 10**9]), np.stack([T_true, T_true]))
         view = _view(0, [], [])
         view.t_ns, view.T_world_cam = 5 * 10**8, T_est
-        return pose_shift_m(d, [view], truth, np.eye(4), cam, np.eye(4))
+        poses = true_camera_poses([view], truth, np.eye(4))
+        np.testing.assert_allclose(poses[0], T_true, atol=1e-12)
+        return pose_shift_m(d, [view], poses, cam, np.eye(4))
 
     assert shift(spall, true_pose) == pytest.approx(0.0, abs=1e-9)
     assert shift(crack, true_pose) == pytest.approx(0.0, abs=1e-9)
@@ -174,4 +176,8 @@ def test_the_trajectory_share_of_a_position_error_is_the_shift_its_poses_put_on_
     behind = _looking_down([0.5, 0.0, -2.0])
     behind[:3, :3] = behind[:3, :3] @ np.diag([1.0, -1.0, -1.0])  # looking up at the face's back
     assert shift(spall, behind, behind) is None
-    assert pose_shift_m(spall, [], gt, np.eye(4), cam, np.eye(4)) is None
+    assert pose_shift_m(spall, [], {}, cam, np.eye(4)) is None
+    late = _view(1, [], [])
+    late.t_ns, late.T_world_cam = 2 * 10**9, across  # after the ground truth ends: no true pose
+    assert true_camera_poses([late], gt, np.eye(4)) == {}
+    assert pose_shift_m(spall, [late], true_camera_poses([late], gt, np.eye(4)), cam, np.eye(4)) is None
