@@ -51,8 +51,9 @@ _spec.loader.exec_module(_scans)
 # "relief-single": the sweep without its second, smaller-patch pass, 5 px smoothing (the previous
 # default's settings; its peak test now also asks for both neighbouring levels sampled);
 # "relief-unchecked": the sweep's depth kept where its view pairs disagree (`sweep.layers_agree`;
-# the previous default); "relief-aligned": each pair aligned across its baseline first
-# (`sweep.residual_shift_m`); "relief-stereo": the relief from each view's stereo depth;
+# the previous default); "relief-unaligned": each pair swept as its poses have it, not aligned
+# across its baseline first (`SweepConfig.align_max_m` 0, the previous default);
+# "relief-stereo": the relief from each view's stereo depth;
 # with --detections, "relief-grown": a segmented cavity's cells grown over the depression
 # around them (`ReliefConfig.segment_grow_fraction` 0.5; off by default); "relief-hysteresis": the
 # cavities segmented in the images grown over the connected pixels above 2 sigma
@@ -71,7 +72,7 @@ ORACLE_CONFIGS = (
     "relief",
     "relief-single",
     "relief-unchecked",
-    "relief-aligned",
+    "relief-unaligned",
     "relief-stereo",
 )
 CONFIGS = (
@@ -107,7 +108,7 @@ VARIANTS: dict[str, dict[str, object]] = {
     "relief": {},
     "relief-single": {"relief.sweep.refine_patch_m": None, "relief.sweep.smooth_px": 5},
     "relief-unchecked": {"relief.sweep.agree_rel": 1e6},
-    "relief-aligned": {"relief.sweep.align_max_m": 0.05},
+    "relief-unaligned": {"relief.sweep.align_max_m": 0.0},
     "relief-stereo": {"relief.source": "stereo"},
     "relief-lr-full": {"depth.stereo.sgbm.full_width_lr_check": True},
     "relief-padded-left": {

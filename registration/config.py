@@ -166,10 +166,11 @@ class SweepConfig(_Model):
     refine_patch_m: float | None = Field(0.018, gt=0.0)
     refine_range_m: float = Field(0.036, gt=0.0)
     # the other view's sampling shifted on the plane to align it with the reference view (phase
-    # correlation; the pair's relative pose error), by at most this (0: not aligned). Off: on a
-    # flown demo it helped (max depth 22 -> 13%), on oracle seed 1 it hurt (4 -> 13%; likely the
-    # relief on the face around the region); bench/registration.py's relief-aligned
-    align_max_m: float = Field(0.0, ge=0.0)
+    # correlation; the pair's relative pose error), by at most this (0: not aligned). On: with
+    # the classifier's detections on five flown demos max depth went 22 -> 13%, 31 -> 6%,
+    # 37 -> 41%, and stayed on two; on oracle seed 1 4 -> 10%, seed 6 unchanged (README;
+    # bench/registration.py's relief-unaligned)
+    align_max_m: float = Field(0.05, ge=0.0)
     # where the stereo layers outline the region, the sweep's depth is used only if its pairs'
     # mean depths over it spread (std) within agree_rel of their median + agree_abs_m (otherwise
     # stereo's): a locally wrong trajectory gives pairs that sweep the flat surface beside it

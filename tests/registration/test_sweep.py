@@ -156,9 +156,10 @@ def test_alignment_keeps_the_sweep_working_with_a_relative_pose_error(texture):
     T = b.T_world_cam.copy()
     T[1, 3] += 0.01  # the pair's relative pose 1 cm off across the baseline (a trajectory error)
     wrong = SweepView(b.image, T)
-    h_raw, _ = sweep_heights(CAM, a, wrong, plane, uv, res, SweepConfig())
+    h_raw, _ = sweep_heights(CAM, a, wrong, plane, uv, res, SweepConfig(align_max_m=0.0))
     assert np.isfinite(h_raw[face]).mean() < 0.1  # across the epipolar line no height matches
-    aligned = SweepConfig(align_max_m=0.05)
+    aligned = SweepConfig()
+    assert aligned.align_max_m >= 0.02
     h, _ = sweep_heights(CAM, a, wrong, plane, uv, res, aligned)
     assert np.isfinite(h[floor]).mean() > 0.9 and np.isfinite(h[face]).mean() > 0.9
     # the relief's levelling removes the offset the error leaves; the depth below the face is right
