@@ -146,7 +146,10 @@ def test_upload_through_20_percent_packet_loss(udp_port: int) -> None:
         t0 = time.monotonic()
         assert gcs.upload(items, timeout=120) == mav.MAV_MISSION_ACCEPTED
         stats = sitl.simulation.server.link.stats
-        assert stats.dropped_in > 5 and stats.dropped_out > 5  # the loss was real
+        # the loss was real both ways: the upload's ~70 datagrams in lose 14 +- 3.4 (a CI run saw
+        # 5), the ~2,600 out (telemetry too) 20 +- 0.8%
+        assert stats.dropped_in >= 1
+        assert 0.15 < stats.dropped_out / (stats.datagrams_out + stats.dropped_out) < 0.25
         stored = sitl.simulation.autopilot.mission_items()
         assert [(it.x, it.y, it.z, it.command) for it in stored] == [
             (it.x, it.y, it.z, it.command) for it in items
