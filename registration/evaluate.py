@@ -53,6 +53,7 @@ from scipy.spatial import cKDTree
 from flightlog import CameraCalibration, DefectsTruth, DefectTruth, FlightLog, Trajectory
 from registration.config import RegionConfig
 from registration.pipeline import RegistrationResult
+from registration.raster import PlaneFrame
 from registration.vote import ViewRecord
 
 
@@ -166,10 +167,8 @@ def opening_seen_fraction(
     if len(d.outline_world) < 3:
         return 0.0
     c, n = np.asarray(d.centroid_world, float), np.asarray(d.normal_world, float)
-    u = np.cross(n, [0.0, 0.0, 1.0] if abs(n[2]) < 0.9 else [1.0, 0.0, 0.0])
-    u /= np.linalg.norm(u)
-    v = np.cross(n, u)
-    outline = (np.asarray(d.outline_world, float) - c) @ np.stack([u, v], axis=1)
+    face = PlaneFrame.from_plane(n, -float(n @ c) / np.linalg.norm(n), c)  # origin: the centroid
+    outline = face.to_2d(np.asarray(d.outline_world, float))
     lo, hi = outline.min(axis=0), outline.max(axis=0)
     g = np.stack(np.meshgrid(np.arange(lo[0], hi[0], step_m), np.arange(lo[1], hi[1], step_m)), -1).reshape(
         -1, 2
@@ -179,11 +178,10 @@ def opening_seen_fraction(
         return 0.0
     reach = float(np.max(np.linalg.norm(outline, axis=1))) + cfg.opening_cover_m
     near = seen_tree.data[seen_tree.query_ball_point(c, reach + (d.max_depth_m or 0.0) + cfg.view_tol_m)]
-    off = near - c
-    near = off[np.abs(off @ n) <= (d.max_depth_m or 0.0) + cfg.view_tol_m]
+    near = near[np.abs(face.height(near)) <= (d.max_depth_m or 0.0) + cfg.view_tol_m]
     if len(near) == 0:
         return 0.0
-    dist, _ = cKDTree(near @ np.stack([u, v], axis=1)).query(g)
+    dist, _ = cKDTree(face.to_2d(near)).query(g)
     return float(np.mean(dist <= cfg.opening_cover_m))
 
 
