@@ -50,9 +50,11 @@ _spec.loader.exec_module(_scans)
 # the default: what the scans are measured with ("relief": the shipped plane-sweep relief;
 # "relief-single": the sweep without its second, smaller-patch pass, 5 px smoothing (the previous
 # default's settings; its peak test now also asks for both neighbouring levels sampled);
-# "relief-unchecked": the sweep's depth kept where its view pairs disagree (`sweep.layers_agree`;
-# the previous default); "relief-unaligned": each pair swept as its poses have it, not aligned
-# across its baseline first (`SweepConfig.align_max_m` 0, the previous default);
+# "relief-unchecked": the sweep's depth kept where its view pairs disagree (`sweep.agreeing_layers`;
+# an earlier default); "relief-spread": the sweep's depth only where all its pairs agree, none
+# dropped (`SweepConfig.agree_min_share` 1.0, the previous default); "relief-unaligned": each
+# pair swept as its poses have it, not aligned across its baseline first
+# (`SweepConfig.align_max_m` 0, the previous default);
 # "relief-stereo": the relief from each view's stereo depth;
 # with --detections, "relief-grown": a segmented cavity's cells grown over the depression
 # around them (`ReliefConfig.segment_grow_fraction` 0.5; off by default); "relief-hysteresis": the
@@ -72,6 +74,7 @@ ORACLE_CONFIGS = (
     "relief",
     "relief-single",
     "relief-unchecked",
+    "relief-spread",
     "relief-unaligned",
     "relief-stereo",
 )
@@ -108,6 +111,7 @@ VARIANTS: dict[str, dict[str, object]] = {
     "relief": {},
     "relief-single": {"relief.sweep.refine_patch_m": None, "relief.sweep.smooth_px": 5},
     "relief-unchecked": {"relief.sweep.agree_rel": 1e6},
+    "relief-spread": {"relief.sweep.agree_min_share": 1.0},
     "relief-unaligned": {"relief.sweep.align_max_m": 0.0},
     "relief-stereo": {"relief.source": "stereo"},
     "relief-lr-full": {"depth.stereo.sgbm.full_width_lr_check": True},

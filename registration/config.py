@@ -172,10 +172,14 @@ class SweepConfig(_Model):
     # bench/registration.py's relief-unaligned)
     align_max_m: float = Field(0.05, ge=0.0)
     # where the stereo layers outline the region, the sweep's depth is used only if its pairs'
-    # mean depths over it spread (std) within agree_rel of their median + agree_abs_m (otherwise
-    # stereo's): a locally wrong trajectory gives pairs that sweep the flat surface beside it
+    # mean depths over it spread (std) within agree_rel of their median + agree_abs_m, or else
+    # from the pairs within that band of the median, if they are relief.min_views and
+    # agree_min_share of the pairs and no other pair reads it deeper (`sweep.agreeing_layers`);
+    # otherwise stereo's: a locally wrong trajectory gives pairs that sweep the flat surface beside
+    # it, and weakly textured concrete pairs that match noise
     agree_rel: float = Field(0.3, ge=0.0)
     agree_abs_m: float = Field(0.001, ge=0.0)
+    agree_min_share: float = Field(0.5, ge=0.0, le=1.0)
 
 
 class ReliefConfig(_Model):

@@ -86,6 +86,10 @@ class ReliefAccumulator:
     def views(self) -> int:
         return len(self.layers)
 
+    def keep_layers(self, keep: np.ndarray) -> None:
+        """Drop the layers where `keep` (bool per layer, in the order added) is False."""
+        self.layers = [layer for layer, k in zip(self.layers, keep, strict=True) if k]
+
     def raster_uv(self) -> np.ndarray:
         """(H, W, 2) plane coordinates of the raster's cells."""
         H, W = self.shape

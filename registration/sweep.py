@@ -230,16 +230,33 @@ def pick_pairs(centres_world: np.ndarray, cfg: SweepConfig) -> list[tuple[int, i
     return out
 
 
-def layers_agree(depth_m: np.ndarray, cfg: ReliefConfig) -> bool:
-    """Whether the view pairs' mean depths over a region (m, NaN: not seen) agree: at least
-    `cfg.min_views` of them, spread (standard deviation) within `cfg.sweep.agree_rel` of their
-    median plus `cfg.sweep.agree_abs_m`. Pairs whose poses are locally wrong by more than the spall
-    sweep the flat surface beside it, and a few such pairs outvote the right ones; stereo's depth
-    does not depend on the trajectory."""
-    d = depth_m[np.isfinite(depth_m)]
-    if len(d) < cfg.min_views:
-        return False
-    return float(np.std(d)) <= cfg.sweep.agree_rel * abs(float(np.median(d))) + cfg.sweep.agree_abs_m
+def agreeing_layers(depth_m: np.ndarray, cfg: ReliefConfig) -> np.ndarray | None:
+    """Which view pairs agree on a region's mean depth (m per pair, NaN: not seen), as a bool per
+    pair, or None when too few do. All pairs that saw it, when at least `cfg.min_views` did and
+    their spread (standard deviation) is within `cfg.sweep.agree_rel` of their median plus
+    `cfg.sweep.agree_abs_m`. Otherwise those within that band of the median, when at least
+    `cfg.min_views` and `cfg.sweep.agree_min_share` of the pairs are, and none of the others reads
+    the spall deeper.
+
+    A pair on weakly textured concrete can match noise and read any depth: a consensus of the
+    others stands without it. A pair whose poses are locally wrong by more than the spall sweeps
+    the flat surface beside it and reads it shallow, and a few such pairs can agree with each
+    other and outvote the right ones, which read it deeper: then the spall is left to stereo,
+    whose depth does not depend on the trajectory."""
+    seen = np.isfinite(depth_m)
+    if seen.sum() < cfg.min_views:
+        return None
+    d = np.where(seen, depth_m, np.nan)
+    med = float(np.median(d[seen]))
+    band = cfg.sweep.agree_rel * abs(med) + cfg.sweep.agree_abs_m
+    if float(np.std(d[seen])) <= band:
+        return seen
+    agree = seen & (np.abs(np.nan_to_num(d - med, nan=np.inf)) <= band)
+    n = int(agree.sum())
+    deeper = seen & (np.nan_to_num(d, nan=-np.inf) > med + band)
+    if n < cfg.min_views or n < cfg.sweep.agree_min_share * seen.sum() or deeper.any():
+        return None
+    return agree
 
 
 def sweep_reliefs(
@@ -260,7 +277,8 @@ def sweep_reliefs(
 
     `extents`: per region, a measurement of the same raster (the stereo layers') whose extent is
     kept: stereo outlines a cavity sharply where it resolves it, the sweep measures its depth where
-    its pairs agree (`layers_agree`; otherwise no measurement: the stereo one stands). The other
+    enough of its pairs agree (`agreeing_layers`, with those pairs only; otherwise no measurement:
+    the stereo one stands). The other
     regions take the sweep's own extent."""
     if segmented and segment_iou is None:
         raise ValueError("segmented regions need a segment_iou")
@@ -279,9 +297,11 @@ def sweep_reliefs(
                 acc.add_view(plane.to_3d(grid[ok]) + h[ok][:, None] * plane.normal)
         given = (extents or {}).get(rid)
         if given is not None and given.extent is not None:
-            m = acc.measure_within(given.extent, given.extent_from_depth, given.volume_extent)
-            if m is not None and not layers_agree(acc.layer_depths_m(given.extent), cfg):
-                m = None  # the stereo measurement stands
+            agree = agreeing_layers(acc.layer_depths_m(given.extent), cfg)
+            m = None  # without a consensus of pairs the stereo measurement stands
+            if agree is not None:
+                acc.keep_layers(agree)
+                m = acc.measure_within(given.extent, given.extent_from_depth, given.volume_extent)
             if m is not None:
                 m.grown_m2 = given.grown_m2
         else:

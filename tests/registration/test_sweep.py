@@ -9,7 +9,7 @@ import pytest
 from flightlog import CameraCalibration
 from registration.config import ReliefConfig, SweepConfig
 from registration.relief import ReliefAccumulator, ReliefMeasurement, plane_of
-from registration.sweep import SweepView, pick_pairs, sweep_heights, sweep_reliefs
+from registration.sweep import SweepView, agreeing_layers, pick_pairs, sweep_heights, sweep_reliefs
 
 F_PX, W, H = 458.0, 376, 240
 CAM = CameraCalibration(np.eye(4), (W, H), (F_PX, F_PX, W / 2, H / 2))
@@ -205,3 +205,25 @@ def test_pairs_that_disagree_leave_the_depth_to_stereo(texture, wrong_below_x):
     else:  # the wrong pairs outvote the right ones: the sweep reads the spall flat
         assert unchecked.views >= 3 and unchecked.mean_depth_m < 0.2 * DEPTH_M
         assert checked is None  # the pairs disagree: no figure, stereo's stands
+
+
+def test_a_consensus_of_pairs_stands_without_those_that_read_noise():
+    """Pair depths over a spall's outline (mm), measured on flown demos: a pair on weakly textured
+    concrete can read anything, a pair with wrong poses reads the face beside the spall (flat)."""
+    cfg = ReliefConfig()
+    # pairs that agree within the spread allowed are all kept (world 0, a 4 mm mean depth)
+    d = np.array([2.3, 3.6, 3.8, 3.0, 2.8, 3.0, 6.5, 5.0]) * 1e-3
+    assert agreeing_layers(d, cfg).all()
+    # world 21 with the true trajectory, true mean depth 21 mm: six pairs agree, two read noise
+    d = np.array([20.2, 20.0, 19.7, 12.2, 19.8, -9.1, 18.1, 20.1]) * 1e-3
+    assert agreeing_layers(d, cfg).tolist() == [True, True, True, False, True, False, True, True]
+    # pairs that did not see it do not count
+    assert agreeing_layers(np.array([14.6, 16.3, 15.7, np.nan]) * 1e-3, cfg).tolist() == [True] * 3 + [False]
+    # three pairs read it flat and one deeper: wrong poses can outvote the right pair, so no consensus
+    assert agreeing_layers(np.array([0.02, 0.18, -0.05, 18.4]) * 1e-3, cfg) is None
+    # no majority (a 14 mm spall on weakly textured concrete)
+    assert agreeing_layers(np.array([7.7, 5.4, 2.6, -23.2, -16.7, -9.8, -30.2, -15.4]) * 1e-3, cfg) is None
+    # too few pairs
+    assert agreeing_layers(np.array([20.0, 20.0, np.nan, np.nan]) * 1e-3, cfg) is None
+    four = cfg.model_copy(update={"min_views": 4})
+    assert agreeing_layers(np.array([20.0, 20.0, 20.0, 2.0]) * 1e-3, four) is None
