@@ -52,7 +52,10 @@ _spec.loader.exec_module(_scans)
 # default's settings; its peak test now also asks for both neighbouring levels sampled);
 # "relief-unchecked": the sweep's depth kept where its view pairs disagree (`sweep.agreeing_layers`;
 # an earlier default); "relief-spread": the sweep's depth only where all its pairs agree, none
-# dropped (`SweepConfig.agree_min_share` 1.0, the previous default); "relief-unaligned": each
+# dropped (`SweepConfig.agree_min_share` 1.0, the previous default); "relief-pairwise": each pair's
+# heights from its own correlation only, not guided by all pairs' (`SweepConfig.multi_baseline`
+# False, the previous default); "relief-unfiltered": the images correlated with their smooth
+# shading (`SweepConfig.highpass_m` 0, the previous default); "relief-unaligned": each
 # pair swept as its poses have it, not aligned across its baseline first
 # (`SweepConfig.align_max_m` 0, the previous default);
 # "relief-stereo": the relief from each view's stereo depth;
@@ -75,6 +78,8 @@ ORACLE_CONFIGS = (
     "relief-single",
     "relief-unchecked",
     "relief-spread",
+    "relief-pairwise",
+    "relief-unfiltered",
     "relief-unaligned",
     "relief-stereo",
 )
@@ -112,6 +117,8 @@ VARIANTS: dict[str, dict[str, object]] = {
     "relief-single": {"relief.sweep.refine_patch_m": None, "relief.sweep.smooth_px": 5},
     "relief-unchecked": {"relief.sweep.agree_rel": 1e6},
     "relief-spread": {"relief.sweep.agree_min_share": 1.0},
+    "relief-pairwise": {"relief.sweep.multi_baseline": False},
+    "relief-unfiltered": {"relief.sweep.highpass_m": 0.0},
     "relief-unaligned": {"relief.sweep.align_max_m": 0.0},
     "relief-stereo": {"relief.source": "stereo"},
     "relief-lr-full": {"depth.stereo.sgbm.full_width_lr_check": True},

@@ -165,6 +165,13 @@ class SweepConfig(_Model):
     # seeds 0-3 (bench/registration.py, relief vs relief-single): see the README's figures.
     refine_patch_m: float | None = Field(0.018, gt=0.0)
     refine_range_m: float = Field(0.036, gt=0.0)
+    # each pair's large-patch best searched within refine_range_m of the best of all pairs'
+    # correlations averaged (multiple-baseline stereo; `sweep.multi_baseline_guide`)
+    multi_baseline: bool = True
+    # the images' smooth shading removed before the correlation (a Gaussian this wide on the
+    # plane, sigma m; 0: not): with the multiple-baseline guide on four flown demo spalls max depth
+    # 63 / 39 / 4 / 8% without it, 20 / 3 / 15 / 9% with it (README)
+    highpass_m: float = Field(0.03, ge=0.0)
     # the other view's sampling shifted on the plane to align it with the reference view (phase
     # correlation; the pair's relative pose error), by at most this (0: not aligned). On: with
     # the classifier's detections on five flown demos max depth went 22 -> 13%, 31 -> 6%,

@@ -10,6 +10,9 @@ cell's height (parabola through the best score and its neighbours). Cells whose 
 low or not clearly better than the sweep's ends are left unknown. A second sweep with a smaller
 patch then searches near each cell's height only (`refine_patch_m`, `refine_range_m`): the large
 patch settles the height without ambiguity, the small one rounds walls and floor off less.
+A region's pairs first average their large-patch correlation (Okutomi and Kanade's multiple-baseline
+stereo), and each pair searches only near the best height of that average: in a shadowed cavity a
+single pair's correlation has broad false maxima, at heights that differ from pair to pair.
 
 A relative pose error of the two views mostly adds a plane (offset and tilt) to the heights,
 which the relief's levelling on the ring around the region removes (registration/relief.py).
@@ -17,6 +20,7 @@ which the relief's levelling on the ring around the region removes (registration
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -84,7 +88,17 @@ def _zncc(a: np.ndarray, b: np.ndarray, k: int) -> np.ndarray:
     return score
 
 
-def sweep_heights(
+@dataclass
+class PairScores:
+    """One view pair's correlation over the sweep: ZNCC (levels, H, W) of the large patch and of the
+    small one (None: no second pass) at each height level (m above the plane)."""
+
+    heights: np.ndarray
+    coarse: np.ndarray
+    fine: np.ndarray | None
+
+
+def pair_scores(
     cam: CameraCalibration,
     ref: SweepView,
     other: SweepView,
@@ -93,33 +107,89 @@ def sweep_heights(
     raster_m: float,
     cfg: SweepConfig,
     face: np.ndarray | None = None,
-) -> tuple[np.ndarray, np.ndarray]:
-    """(height above `plane` (H, W) m, NaN where unknown; best score (H, W)) of the raster cells at
-    plane coordinates `uv` (H, W, 2), `raster_m` apart, from the two views. `face` (H, W) bool:
-    the cells on the undamaged surface around the region, which align the two views (all: None).
-
-    With `cfg.refine_patch_m`, a second sweep with that smaller patch searches only within
-    `cfg.refine_range_m` of each cell's first height: the large patch finds the height without
-    ambiguity, the small one blurs the cavity's walls and floor less. A cell keeps its first height
-    where the second is not confident."""
+) -> PairScores:
+    """The two views' correlation at every height of the sweep for the raster cells at plane
+    coordinates `uv` (H, W, 2), `raster_m` apart; `other` aligned to `ref` across the baseline
+    first (`residual_shift_m` on the `face` cells, (H, W) bool, all: None)."""
     H, W = uv.shape[:2]
     base = plane.to_3d(uv.reshape(-1, 2))
     heights = np.arange(-cfg.depth_range_m, cfg.height_range_m + 1e-12, cfg.step_m)
     max_r2 = _max_radius2(cam)
     patches = [cfg.patch_m] + ([cfg.refine_patch_m] if cfg.refine_patch_m is not None else [])
     ks = [max(3, odd_px(p / raster_m)) for p in patches]  # in raster cells
+    if cfg.highpass_m > 0:
+        ref, other = (_highpass(cam, v, plane, cfg.highpass_m) for v in (ref, other))
     if cfg.align_max_m > 0:
         face = np.ones((H, W), bool) if face is None else face
         shift = residual_shift_m(cam, ref, other, plane, base, face, raster_m, max_r2, cfg.align_max_m)
         base = (base, base + shift[0] * plane.e1 + shift[1] * plane.e2)
     scores = _scores(cam, ref, other, plane, base, heights, (H, W), ks, max_r2)
-    h, top = _best(scores[0], heights, cfg.step_m, cfg.min_score)
-    if len(scores) == 1 or not np.isfinite(h).any():
+    return PairScores(heights, scores[0], scores[1] if len(scores) > 1 else None)
+
+
+def heights_of(
+    ps: PairScores, cfg: SweepConfig, guide_m: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """(height (H, W) m, NaN where unknown; best score) of a pair's cells. `guide_m` (H, W; NaN:
+    none): the large patch's best is searched only within `cfg.refine_range_m` of it. With a small
+    patch, a second search within `cfg.refine_range_m` of each cell's first height: the large
+    patch finds the height without ambiguity, the small one blurs the cavity's walls and floor
+    less. A cell keeps its first height where the second is not confident."""
+    heights = ps.heights
+    coarse = ps.coarse
+    if guide_m is not None:
+        near = np.abs(heights[:, None, None] - guide_m[None]) <= cfg.refine_range_m + 1e-9
+        coarse = np.where(near | ~np.isfinite(guide_m)[None], coarse, np.nan)
+    h, top = _best(coarse, heights, cfg.step_m, cfg.min_score)
+    if ps.fine is None or not np.isfinite(h).any():
         return h, top
     near = np.abs(heights[:, None, None] - h[None]) <= cfg.refine_range_m + 1e-9  # False where h is NaN
-    h_fine, top_fine = _best(np.where(near, scores[1], np.nan), heights, cfg.step_m, cfg.min_score)
+    h_fine, top_fine = _best(np.where(near, ps.fine, np.nan), heights, cfg.step_m, cfg.min_score)
     take = np.isfinite(h_fine)
     return np.where(take, h_fine, h), np.where(take, top_fine, top)
+
+
+def _highpass(cam: CameraCalibration, view: SweepView, plane: PlaneFrame, sigma_m: float) -> SweepView:
+    """The view with its image's smooth shading removed: minus a Gaussian blur `sigma_m` wide on
+    the plane (in pixels at the view's distance from it). The correlation of two smooth
+    intensity ramps is high whatever their shift, so a shaded cavity wall would match at many
+    heights."""
+    range_m = max(abs(float(plane.height(view.centre_world[None])[0])), 1e-3)
+    sigma_px = sigma_m * float(cam.K[0, 0]) / range_m
+    img = view.image.astype(np.float32)
+    return SweepView(img - cv2.GaussianBlur(img, (0, 0), sigma_px), view.T_world_cam)
+
+
+def multi_baseline_guide(
+    pairs: list[PairScores], cfg: SweepConfig, face: np.ndarray
+) -> tuple[np.ndarray, list[float]]:
+    """(height per cell (H, W) m, NaN where unknown; each pair's height offset m) of the best of the
+    pairs' large-patch correlations averaged over pairs (Okutomi and Kanade's multiple-baseline
+    stereo): a pair's false match sits at a height that depends on its baseline, the true one at
+    the same height in all of them, so the average settles cells where single pairs match a
+    shadowed cavity's shading at the wrong height. Each pair's curves are first moved by its
+    offset, the median height of its own best matches on the `face` cells (a relative pose error
+    along the baseline is a height), so the guide for pair i is guide + offset[i]."""
+    offsets, moved = [], []
+    step = cfg.step_m
+    for ps in pairs:
+        h, _ = _best(ps.coarse, ps.heights, step, cfg.min_score)
+        on_face = h[face & np.isfinite(h)]
+        off = float(np.median(on_face)) if len(on_face) else 0.0
+        n = len(ps.heights)
+        k = int(np.clip(round(off / step), 1 - n, n - 1))
+        shifted = np.full_like(ps.coarse, np.nan)
+        if k >= 0:
+            shifted[: n - k] = ps.coarse[k:]
+        else:
+            shifted[-k:] = ps.coarse[: n + k]
+        offsets.append(k * step)
+        moved.append(shifted)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # levels no pair sampled
+        mean = np.nanmean(np.stack(moved), axis=0)
+    guide, _ = _best(mean, pairs[0].heights, step, -1.0)
+    return guide, offsets
 
 
 def residual_shift_m(
@@ -291,8 +361,15 @@ def sweep_reliefs(
         loaded = [sv for sv in (view_of(int(v)) for v in views[: cfg.views]) if sv is not None]
         if len(loaded) >= 2:
             centres = np.array([sv.centre_world for sv in loaded])
-            for a, b in pick_pairs(centres, cfg.sweep):
-                h, _ = sweep_heights(cam, loaded[a], loaded[b], plane, grid, cfg.raster_m, cfg.sweep, face)
+            scores = [
+                pair_scores(cam, loaded[a], loaded[b], plane, grid, cfg.raster_m, cfg.sweep, face)
+                for a, b in pick_pairs(centres, cfg.sweep)
+            ]
+            guide, offsets = None, [0.0] * len(scores)
+            if cfg.sweep.multi_baseline and len(scores) >= 2:
+                guide, offsets = multi_baseline_guide(scores, cfg.sweep, face)
+            for ps, off in zip(scores, offsets, strict=True):
+                h, _ = heights_of(ps, cfg.sweep, None if guide is None else guide + off)
                 ok = np.isfinite(h)
                 acc.add_view(plane.to_3d(grid[ok]) + h[ok][:, None] * plane.normal)
         given = (extents or {}).get(rid)

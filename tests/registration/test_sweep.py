@@ -9,7 +9,17 @@ import pytest
 from flightlog import CameraCalibration
 from registration.config import ReliefConfig, SweepConfig
 from registration.relief import ReliefAccumulator, ReliefMeasurement, plane_of
-from registration.sweep import SweepView, agreeing_layers, pick_pairs, sweep_heights, sweep_reliefs
+from registration.sweep import (
+    PairScores,
+    SweepView,
+    _highpass,
+    agreeing_layers,
+    heights_of,
+    multi_baseline_guide,
+    pair_scores,
+    pick_pairs,
+    sweep_reliefs,
+)
 
 F_PX, W, H = 458.0, 376, 240
 CAM = CameraCalibration(np.eye(4), (W, H), (F_PX, F_PX, W / 2, H / 2))
@@ -23,6 +33,11 @@ def texture() -> np.ndarray:
     rng = np.random.default_rng(3)
     t = cv2.GaussianBlur(rng.random((1200, 1200)).astype(np.float32), (0, 0), 2.0)
     return (t - t.min()) / np.ptp(t) * 200 + 20
+
+
+def _pair_heights(ref: SweepView, other: SweepView, plane, uv, res: float, cfg: SweepConfig):
+    """(heights, scores) of one pair alone."""
+    return heights_of(pair_scores(CAM, ref, other, plane, uv, res, cfg), cfg)
 
 
 def _render(texture: np.ndarray, centre_world: np.ndarray) -> SweepView:
@@ -83,7 +98,7 @@ def test_sweep_recovers_a_cavity_too_shallow_for_the_stereo_baseline(texture):
     # 20 mm at 1.4 m: 0.5 px of disparity with the 0.11 m stereo baseline; 0.4 m apart, 1.9 px
     res = 0.004
     a, b, plane, uv = _pair_over_the_cavity(texture, 0.12, res)
-    h, score = sweep_heights(CAM, a, b, plane, uv, res, SweepConfig())
+    h, score = _pair_heights(a, b, plane, uv, res, SweepConfig())
     xyz = plane.to_3d(uv.reshape(-1, 2)).reshape(uv.shape[0], uv.shape[1], 3)
     r = np.hypot(xyz[..., 0], xyz[..., 1])
     floor = r < RADIUS_M - 0.02
@@ -94,7 +109,7 @@ def test_sweep_recovers_a_cavity_too_shallow_for_the_stereo_baseline(texture):
     assert np.nanmedian(score[face]) > 0.8
     # an untextured pair gives no heights rather than wrong ones
     flat = SweepView(np.full((H, W), 100.0, np.float32), a.T_world_cam)
-    h_flat, _ = sweep_heights(CAM, flat, SweepView(flat.image, b.T_world_cam), plane, uv, res, SweepConfig())
+    h_flat, _ = _pair_heights(flat, SweepView(flat.image, b.T_world_cam), plane, uv, res, SweepConfig())
     assert not np.isfinite(h_flat).any()
 
 
@@ -137,8 +152,8 @@ def test_refinement_with_a_smaller_patch_sharpens_the_cavity_wall(texture):
     r = np.hypot(uv[..., 0], uv[..., 1])
     truth = np.where(r < RADIUS_M, -DEPTH_M, 0.0)
     rim = np.abs(r - RADIUS_M) < 0.015  # where the 30 mm patch straddles face and floor
-    coarse, _ = sweep_heights(CAM, a, b, plane, uv, res, SweepConfig(refine_patch_m=None))
-    fine, _ = sweep_heights(CAM, a, b, plane, uv, res, SweepConfig())  # the default: refined
+    coarse, _ = _pair_heights(a, b, plane, uv, res, SweepConfig(refine_patch_m=None))
+    fine, _ = _pair_heights(a, b, plane, uv, res, SweepConfig())  # the default: refined
     err_coarse = np.nanmedian(np.abs(coarse - truth)[rim])
     err_fine = np.nanmedian(np.abs(fine - truth)[rim])
     assert err_fine < 0.8 * err_coarse, (err_fine, err_coarse)
@@ -156,16 +171,16 @@ def test_alignment_keeps_the_sweep_working_with_a_relative_pose_error(texture):
     T = b.T_world_cam.copy()
     T[1, 3] += 0.01  # the pair's relative pose 1 cm off across the baseline (a trajectory error)
     wrong = SweepView(b.image, T)
-    h_raw, _ = sweep_heights(CAM, a, wrong, plane, uv, res, SweepConfig(align_max_m=0.0))
+    h_raw, _ = _pair_heights(a, wrong, plane, uv, res, SweepConfig(align_max_m=0.0))
     assert np.isfinite(h_raw[face]).mean() < 0.1  # across the epipolar line no height matches
     aligned = SweepConfig()
     assert aligned.align_max_m >= 0.02
-    h, _ = sweep_heights(CAM, a, wrong, plane, uv, res, aligned)
+    h, _ = _pair_heights(a, wrong, plane, uv, res, aligned)
     assert np.isfinite(h[floor]).mean() > 0.9 and np.isfinite(h[face]).mean() > 0.9
     # the relief's levelling removes the offset the error leaves; the depth below the face is right
     assert np.nanmedian(h[floor]) - np.nanmedian(h[face]) == pytest.approx(-DEPTH_M, abs=0.002)
     # with the right pose the alignment changes nothing
-    h_true, _ = sweep_heights(CAM, a, b, plane, uv, res, aligned)
+    h_true, _ = _pair_heights(a, b, plane, uv, res, aligned)
     assert abs(np.nanmedian(h_true[face])) < 0.001
     assert np.nanmedian(h_true[floor]) == pytest.approx(-DEPTH_M, abs=0.002)
 
@@ -227,3 +242,65 @@ def test_a_consensus_of_pairs_stands_without_those_that_read_noise():
     assert agreeing_layers(np.array([20.0, 20.0, np.nan, np.nan]) * 1e-3, cfg) is None
     four = cfg.model_copy(update={"min_views": 4})
     assert agreeing_layers(np.array([20.0, 20.0, 20.0, 2.0]) * 1e-3, four) is None
+
+
+def _peaks(heights: np.ndarray, shape, peaks: list[tuple[np.ndarray, float, float]]) -> np.ndarray:
+    """Correlation curves (levels, H, W): a floor of 0.1 and Gaussian peaks (cell mask, height m,
+    score) 4 mm wide."""
+    out = np.full((len(heights), *shape), 0.1, np.float32)
+    for mask, h0, score in peaks:
+        bump = score * np.exp(-(((heights - h0) / 0.004) ** 2)).astype(np.float32)
+        out[:, mask] = np.maximum(out[:, mask], bump[:, None])
+    return out
+
+
+def test_averaged_pairs_settle_cells_where_single_pairs_match_at_the_wrong_height():
+    """Each pair matches a shadowed floor 20 mm deep (0.6) but scores higher (0.7) at a false
+    height that depends on its baseline; the third pair's poses are 4 mm off along its baseline,
+    which moves all its heights."""
+    cfg = SweepConfig(refine_patch_m=None)
+    heights = np.arange(-cfg.depth_range_m, cfg.height_range_m + 1e-12, cfg.step_m)
+    shape = (8, 8)
+    floor = np.zeros(shape, bool)
+    floor[2:6, 2:6] = True
+    face = ~floor
+    pairs = []
+    for false_m, off in ((-0.09, 0.0), (-0.06, 0.0), (-0.10, 0.004)):
+        curves = _peaks(
+            heights, shape, [(face, off, 0.9), (floor, -0.02 + off, 0.6), (floor, false_m + off, 0.7)]
+        )
+        pairs.append(PairScores(heights, curves, None))
+    alone = [heights_of(ps, cfg)[0] for ps in pairs]
+    assert all(
+        np.allclose(h[floor], f + o, atol=1e-3)
+        for h, (f, o) in zip(alone, ((-0.09, 0), (-0.06, 0), (-0.1, 0.004)), strict=True)
+    )
+    guide, offsets = multi_baseline_guide(pairs, cfg, face)
+    assert offsets == pytest.approx([0.0, 0.0, 0.004])
+    assert np.allclose(guide[floor], -0.02, atol=1e-3) and np.allclose(guide[face], 0.0, atol=1e-3)
+    for ps, off in zip(pairs, offsets, strict=True):
+        h, _ = heights_of(ps, cfg, guide + off)
+        assert np.allclose(h[floor], -0.02 + off, atol=1e-3) and np.allclose(h[face], off, atol=1e-3)
+
+
+def test_smooth_shading_is_removed_at_the_same_size_on_the_plane_from_any_distance():
+    """A cavity wall's smooth shading correlates with itself at any shift; the texture stays."""
+    plane = plane_of(np.array([0.0, 0.0, 1.0]), np.zeros(3))
+    rng = np.random.default_rng(0)
+    u = np.arange(W, dtype=np.float32)
+    ramp = np.tile(u * 0.5, (H, 1))
+    texture = rng.normal(0.0, 5.0, (H, W)).astype(np.float32)
+    near, far = (SweepView(ramp + texture, np.diag([1.0, -1.0, -1.0, 1.0]) @ np.eye(4)) for _ in range(2))
+    near.T_world_cam[:3, 3], far.T_world_cam[:3, 3] = (0.0, 0.0, 1.0), (0.0, 0.0, 2.0)
+    inner = (slice(40, H - 40), slice(60, W - 60))
+    for view in (near, far):
+        out = _highpass(CAM, view, plane, 0.03).image
+        assert np.abs(out[inner] - texture[inner]).std() < 0.2 * texture.std()  # the ramp is gone
+    # the Gaussian is 30 mm on the plane: 13.7 px from 1 m, 6.9 px from 2 m
+    bump = np.zeros((H, W), np.float32)
+    bump[H // 2, W // 2] = 1.0
+    widths = []
+    for view in (near, far):
+        out = _highpass(CAM, SweepView(bump, view.T_world_cam), plane, 0.03).image
+        widths.append(np.sum(out[H // 2] < 0))  # the blurred part subtracted around the spike
+    assert widths[0] > 1.6 * widths[1]
