@@ -316,15 +316,14 @@ def agreeing_layers(depth_m: np.ndarray, cfg: ReliefConfig) -> np.ndarray | None
     seen = np.isfinite(depth_m)
     if seen.sum() < cfg.min_views:
         return None
-    d = np.where(seen, depth_m, np.nan)
-    med = float(np.median(d[seen]))
+    med = float(np.median(depth_m[seen]))
     band = cfg.sweep.agree_rel * abs(med) + cfg.sweep.agree_abs_m
-    if float(np.std(d[seen])) <= band:
+    if float(np.std(depth_m[seen])) <= band:
         return seen
-    agree = seen & (np.abs(np.nan_to_num(d - med, nan=np.inf)) <= band)
+    off = np.where(seen, depth_m - med, 0.0)  # from the median, 0 where not seen
+    agree = seen & (np.abs(off) <= band)
     n = int(agree.sum())
-    deeper = seen & (np.nan_to_num(d, nan=-np.inf) > med + band)
-    if n < cfg.min_views or n < cfg.sweep.agree_min_share * seen.sum() or deeper.any():
+    if n < cfg.min_views or n < cfg.sweep.agree_min_share * seen.sum() or (off > band).any():
         return None
     return agree
 
