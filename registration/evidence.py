@@ -30,6 +30,8 @@ class ImageEvidence:
     box_class: np.ndarray  # (K,) class id of each box
     spall_mask: np.ndarray | None = None  # (H, W) bool, pixels in a spall's cavity (None: not known)
     spall_searched: np.ndarray | None = None  # (H, W) bool, where cavities were looked for (None: all)
+    # (H, W) bool, the cavities with their lit walls (`lit_walls`; None: not looked for)
+    spall_lit_mask: np.ndarray | None = None
 
 
 class EvidenceSource(Protocol):
@@ -112,6 +114,7 @@ def crack_pixels(
 
 
 MAX_CAVITY_ELONGATION = 3.0  # major / minor axis of a cavity blob (second moments)
+LIT_WALL_SHARE = 0.4  # a cavity's lit wall reaches this share of its radius out from its dark part
 
 
 def spall_pixels(
@@ -150,6 +153,46 @@ def spall_pixels(
     return grown
 
 
+def lit_walls(
+    image: np.ndarray,
+    region: np.ndarray,
+    cavities: np.ndarray,
+    k_sigma: float,
+    wall_share: float = LIT_WALL_SHARE,
+) -> np.ndarray:
+    """The cavities grown over the bright pixels next to them: brighter (after a 5 px blur) than
+    the surface's median + `k_sigma` robust sigma on a ring around the cavity, connected to it and
+    no farther from it than `wall_share` of its radius (the radius of a disc of its area). A broken
+    face turned to the sun reads brighter than the surface around the spall, not darker, and the
+    black-hat misses it; the bound keeps bright mottling of the surface that touches the cavity
+    out."""
+    blur = cv2.GaussianBlur(image, (5, 5), 0).astype(np.float32)
+    n, lab, stats, _ = cv2.connectedComponentsWithStats(cavities.astype(np.uint8), connectivity=8)
+    out = cavities.copy()
+    H, W = cavities.shape
+    for c in range(1, n):
+        radius = np.sqrt(stats[c, cv2.CC_STAT_AREA] / np.pi)
+        reach = int(np.ceil(wall_share * radius))
+        if reach < 1:
+            continue
+        pad = reach + 3 + int(np.ceil(radius))  # the ring: from 2 px past the reach to a radius out
+        x, y, w, h = stats[c, :4]
+        x0, y0, x1, y1 = max(x - pad, 0), max(y - pad, 0), min(x + w + pad, W), min(y + h + pad, H)
+        blob = lab[y0:y1, x0:x1] == c
+        dist = cv2.distanceTransform((~blob).astype(np.uint8), cv2.DIST_L2, 5)
+        face = (dist > reach + 2) & (dist <= pad) & region[y0:y1, x0:x1] & ~cavities[y0:y1, x0:x1]
+        if face.sum() < 20:
+            continue
+        vals = blur[y0:y1, x0:x1][face]
+        med = float(np.median(vals))
+        sigma = 1.4826 * float(np.median(np.abs(vals - med))) + 1e-6
+        lit = (blur[y0:y1, x0:x1] > med + k_sigma * sigma) & (dist <= reach) & region[y0:y1, x0:x1]
+        _, parts = cv2.connectedComponents((blob | lit).astype(np.uint8), connectivity=8)
+        out[y0:y1, x0:x1] |= np.isin(parts, np.unique(parts[blob]))
+    closed = cv2.morphologyEx(out.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8)) > 0
+    return closed & region
+
+
 def _open(mask: np.ndarray) -> np.ndarray:
     return cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8)) > 0
 
@@ -186,7 +229,7 @@ class DetectionEvidence:
         *,
         crack_seg: CrackSegmentation,
         tolerance_ns: int = 1_000_000,
-        spall_seg: tuple[float, float, float, float | None] | None = None,
+        spall_seg: tuple[float, float, float, float | None, float | None] | None = None,
     ):
         from deepinspect.detections import read_detections
 
@@ -199,7 +242,8 @@ class DetectionEvidence:
         self.thresholds = thresholds or {"crack": 0.5, "spalling": 0.5}
         self.crack_seg = crack_seg
         self.tolerance_ns = tolerance_ns
-        # (block_windows, k_sigma, min_size) of `spall_pixels` (MeasureConfig.spall_seg_*); None: off
+        # (block_windows, k_sigma, min_size, k_sigma_low) of `spall_pixels` and the k_sigma of
+        # `lit_walls` (None: not looked for) (MeasureConfig.spall_seg_*); None: off
         self.spall_seg = spall_seg
         for f in self.frames:
             missing = set(DEFECT_CLASSES) - set(f.classes)
@@ -257,9 +301,12 @@ class DetectionEvidence:
         with np.errstate(invalid="ignore", divide="ignore"):
             probs = acc / n[..., None]
         mask = crack_pixels(image, crack_region, self.crack_seg, gsd_m_per_px)
-        spall = None
+        spall = lit = None
         if self.spall_seg is not None:
-            spall = spall_pixels(image, spall_region, float(np.median(spall_w or [0])), *self.spall_seg)
+            *seg, k_lit = self.spall_seg
+            spall = spall_pixels(image, spall_region, float(np.median(spall_w or [0])), *seg)
+            if k_lit is not None:
+                lit = lit_walls(image, spall_region, spall, k_lit)
         return ImageEvidence(
             probs,
             mask,
@@ -267,6 +314,7 @@ class DetectionEvidence:
             np.asarray(box_cls, np.int64),
             spall,
             spall_region if spall is not None else None,
+            lit,
         )
 
 

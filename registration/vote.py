@@ -49,6 +49,7 @@ class CellVotes:
     spall_sum: np.ndarray = field(init=False)
     spall_weight: np.ndarray = field(init=False)
     spall_seen: np.ndarray = field(init=False)
+    spall_lit_sum: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
         self.prob_sum = np.zeros((self.n_cells, len(DEFECT_CLASSES)))
@@ -60,6 +61,8 @@ class CellVotes:
         self.spall_sum = np.zeros(self.n_cells)  # per view: weight x share of the rays on a cavity
         self.spall_weight = np.zeros(self.n_cells)
         self.spall_seen = np.zeros(self.n_cells, np.int32)  # views that looked for a cavity on the cell
+        # as spall_sum, for the cavities with their lit walls (ImageEvidence.spall_lit_mask)
+        self.spall_lit_sum = np.zeros(self.n_cells)
 
     def mean(self) -> np.ndarray:
         """(N, C) weighted mean probabilities (NaN for cells no view classified)."""
@@ -76,6 +79,10 @@ class CellVotes:
         """(N,) weighted mean over the views that looked for a cavity on a cell of the share of its
         rays on one (0.5: the cavity's outline, like a pixel's majority)."""
         return np.where(self.spall_weight > 0, self.spall_sum / np.maximum(self.spall_weight, 1e-12), 0.0)
+
+    def spall_lit_fraction(self) -> np.ndarray:
+        """(N,) as `spall_fraction`, for the cavities with their lit walls."""
+        return np.where(self.spall_weight > 0, self.spall_lit_sum / np.maximum(self.spall_weight, 1e-12), 0.0)
 
     def decide(self, cfg: VoteConfig) -> np.ndarray:
         """Class id per cell: the most probable defect class at or above its threshold, else 0; -1 where
@@ -192,12 +199,17 @@ class MultiViewVoter:
         if ev.spall_mask is not None:  # on the ray grid, whose rays were cast above
             use = hit if ev.spall_searched is None else hit & ev.spall_searched[self.rays.v, self.rays.u]
             if use.any():
-                looked, _, w, on = _per_cell(
-                    vid[use], w_ray[use], ev.spall_mask[self.rays.v, self.rays.u][use], n_cells=n_cells
-                )
+                masks = [
+                    m[self.rays.v, self.rays.u][use]
+                    for m in (ev.spall_mask, ev.spall_lit_mask)
+                    if m is not None
+                ]
+                looked, _, w, on, *lit = _per_cell(vid[use], w_ray[use], *masks, n_cells=n_cells)
                 votes.spall_sum[looked] += w * on
                 votes.spall_weight[looked] += w
                 votes.spall_seen[looked] += 1
+                if lit:
+                    votes.spall_lit_sum[looked] += w * lit[0]
         if ev.crack_mask.any():
             yy, xx = np.nonzero(ev.crack_mask)
             d = PixelRays.of(self.cam, np.stack([xx, yy], axis=1).astype(np.float64))
