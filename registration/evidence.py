@@ -56,12 +56,15 @@ def blackhat(image: np.ndarray, size_px: int, blur_px: int) -> np.ndarray:
     return cv2.morphologyEx(blur, cv2.MORPH_BLACKHAT, k).astype(np.float32)
 
 
+def robust_level(vals: np.ndarray, k_sigma: float) -> float:
+    """The values' median + k robust sigma (MAD)."""
+    med = float(np.median(vals))
+    return med + k_sigma * (1.4826 * float(np.median(np.abs(vals - med))) + 1e-3)
+
+
 def above_robust(values: np.ndarray, region: np.ndarray, k_sigma: float) -> np.ndarray:
     """Pixels of `region` whose value is above the region's median + k robust sigma (MAD)."""
-    vals = values[region]
-    med = float(np.median(vals))
-    sigma = 1.4826 * float(np.median(np.abs(vals - med))) + 1e-3
-    return (values > med + k_sigma * sigma) & region
+    return (values > robust_level(values[region], k_sigma)) & region
 
 
 @dataclass(frozen=True)
@@ -166,7 +169,7 @@ def lit_walls(
     face turned to the sun reads brighter than the surface around the spall, not darker, and the
     black-hat misses it; the bound keeps bright mottling of the surface that touches the cavity
     out."""
-    blur = cv2.GaussianBlur(image, (5, 5), 0).astype(np.float32)
+    blur = cv2.GaussianBlur(image, (5, 5), 0).astype(np.float32)  # whole grey levels (uint8 in)
     n, lab, stats, _ = cv2.connectedComponentsWithStats(cavities.astype(np.uint8), connectivity=8)
     out = cavities.copy()
     H, W = cavities.shape
@@ -183,10 +186,8 @@ def lit_walls(
         face = (dist > reach + 2) & (dist <= pad) & region[y0:y1, x0:x1] & ~cavities[y0:y1, x0:x1]
         if face.sum() < 20:
             continue
-        vals = blur[y0:y1, x0:x1][face]
-        med = float(np.median(vals))
-        sigma = 1.4826 * float(np.median(np.abs(vals - med))) + 1e-6
-        lit = (blur[y0:y1, x0:x1] > med + k_sigma * sigma) & (dist <= reach) & region[y0:y1, x0:x1]
+        crop = blur[y0:y1, x0:x1]
+        lit = (crop > robust_level(crop[face], k_sigma)) & (dist <= reach) & region[y0:y1, x0:x1]
         _, parts = cv2.connectedComponents((blob | lit).astype(np.uint8), connectivity=8)
         out[y0:y1, x0:x1] |= np.isin(parts, np.unique(parts[blob]))
     closed = cv2.morphologyEx(out.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8)) > 0

@@ -78,11 +78,14 @@ class CellVotes:
     def spall_fraction(self) -> np.ndarray:
         """(N,) weighted mean over the views that looked for a cavity on a cell of the share of its
         rays on one (0.5: the cavity's outline, like a pixel's majority)."""
-        return np.where(self.spall_weight > 0, self.spall_sum / np.maximum(self.spall_weight, 1e-12), 0.0)
+        return self._per_spall_weight(self.spall_sum)
 
     def spall_lit_fraction(self) -> np.ndarray:
         """(N,) as `spall_fraction`, for the cavities with their lit walls."""
-        return np.where(self.spall_weight > 0, self.spall_lit_sum / np.maximum(self.spall_weight, 1e-12), 0.0)
+        return self._per_spall_weight(self.spall_lit_sum)
+
+    def _per_spall_weight(self, sums: np.ndarray) -> np.ndarray:
+        return np.where(self.spall_weight > 0, sums / np.maximum(self.spall_weight, 1e-12), 0.0)
 
     def decide(self, cfg: VoteConfig) -> np.ndarray:
         """Class id per cell: the most probable defect class at or above its threshold, else 0; -1 where
