@@ -62,8 +62,9 @@ _spec.loader.exec_module(_scans)
 # with --detections, "relief-grown": a segmented cavity's cells grown over the depression
 # around them (`ReliefConfig.segment_grow_fraction` 0.5; off by default); "relief-hysteresis": the
 # cavities segmented in the images grown over the connected pixels above 2 sigma
-# (`MeasureConfig.spall_seg_k_sigma_low`; off by default), "relief-lit": the cavities' lit walls
-# (`MeasureConfig.spall_seg_k_sigma_lit` 3.0), "relief-any-facing": defects kept
+# (`MeasureConfig.spall_seg_k_sigma_low`; off by default), "relief-dark": the cavities' dark
+# cores only, not grown over their openings (`MeasureConfig.spall_seg_openings` False; the
+# previous default), "relief-any-facing": defects kept
 # whichever way their surface faces (`StructureMaskConfig.max_normal_angle_deg` None; the
 # previous default), "relief-unsplit": one crack per group of windows, however far apart its crack
 # pixels lie (`RegionConfig.crack_split_gap_m` None; the previous default), "relief-near": depth
@@ -90,7 +91,7 @@ CONFIGS = (
     "relief-padded-left",
     "relief-grown",
     "relief-hysteresis",
-    "relief-lit",
+    "relief-dark",
     "relief-any-facing",
     "relief-unsplit",
     "relief-near",
@@ -130,7 +131,7 @@ VARIANTS: dict[str, dict[str, object]] = {
     },
     "relief-grown": {"relief.segment_grow_fraction": 0.5},
     "relief-hysteresis": {"measure.spall_seg_k_sigma_low": 2.0},
-    "relief-lit": {"measure.spall_seg_k_sigma_lit": 3.0},
+    "relief-dark": {"measure.spall_seg_openings": False},
     "relief-any-facing": {"structure.max_normal_angle_deg": None},
     "relief-unsplit": {"regions.crack_split_gap_m": None},
     "relief-near": {"depth.max_depth_m": 2.5},

@@ -30,8 +30,9 @@ class ImageEvidence:
     box_class: np.ndarray  # (K,) class id of each box
     spall_mask: np.ndarray | None = None  # (H, W) bool, pixels in a spall's cavity (None: not known)
     spall_searched: np.ndarray | None = None  # (H, W) bool, where cavities were looked for (None: all)
-    # (H, W) bool, the cavities with their lit walls (`lit_walls`; None: not looked for)
-    spall_lit_mask: np.ndarray | None = None
+    # (H, W) bool, the cavities grown over their whole openings (`cavity_openings`; None: not
+    # looked for)
+    spall_opening_mask: np.ndarray | None = None
 
 
 class EvidenceSource(Protocol):
@@ -117,7 +118,10 @@ def crack_pixels(
 
 
 MAX_CAVITY_ELONGATION = 3.0  # major / minor axis of a cavity blob (second moments)
-LIT_WALL_SHARE = 0.4  # a cavity's lit wall reaches this share of its radius out from its dark part
+# a cavity's opening reaches this share of its radius out from its dark core (its walls and rim)
+OPENING_REACH_SHARE = 0.6
+GRABCUT_MIN_SAMPLES = 10  # pixels per side: each side's model is a mixture of five Gaussians
+GRABCUT_SEED = 0  # the same segmentation of the same image, run after run
 
 
 def spall_pixels(
@@ -156,42 +160,50 @@ def spall_pixels(
     return grown
 
 
-def lit_walls(
+def cavity_openings(
     image: np.ndarray,
     region: np.ndarray,
     cavities: np.ndarray,
-    k_sigma: float,
-    wall_share: float = LIT_WALL_SHARE,
+    reach_share: float = OPENING_REACH_SHARE,
+    iterations: int = 3,
 ) -> np.ndarray:
-    """The cavities grown over the bright pixels next to them: brighter (after a 5 px blur) than
-    the surface's median + `k_sigma` robust sigma on a ring around the cavity, connected to it and
-    no farther from it than `wall_share` of its radius (the radius of a disc of its area). A broken
-    face turned to the sun reads brighter than the surface around the spall, not darker, and the
-    black-hat misses it; the bound keeps bright mottling of the surface that touches the cavity
-    out."""
-    blur = cv2.GaussianBlur(image, (5, 5), 0).astype(np.float32)  # whole grey levels (uint8 in)
+    """The cavities grown over the rest of their openings by GrabCut (Rother et al. 2004, OpenCV's
+    `grabCut`): per cavity, its dark core (eroded by a pixel) is sure foreground, the pixels within
+    `reach_share` of its radius (of a disc of its area) probably foreground, a ring beyond them out
+    to a radius probably background and the rest of its crop background; grey-level mixtures of
+    both and a contrast-weighted smoothness term decide, and the foreground connected to the core
+    is kept. The black-hat finds a spall's shadowed core only: the wall turned to the sun reads
+    brighter than the face, the freshly broken rim lighter, and the walls between them span every
+    grey level, which no threshold on one side of the face separates from it."""
     n, lab, stats, _ = cv2.connectedComponentsWithStats(cavities.astype(np.uint8), connectivity=8)
     out = cavities.copy()
     H, W = cavities.shape
     for c in range(1, n):
         radius = np.sqrt(stats[c, cv2.CC_STAT_AREA] / np.pi)
-        reach = int(np.ceil(wall_share * radius))
+        reach = int(np.ceil(reach_share * radius))
         if reach < 1:
             continue
-        pad = reach + 3 + int(np.ceil(radius))  # the ring: from 2 px past the reach to a radius out
+        pad = reach + 3 + int(np.ceil(radius))
         x, y, w, h = stats[c, :4]
         x0, y0, x1, y1 = max(x - pad, 0), max(y - pad, 0), min(x + w + pad, W), min(y + h + pad, H)
         blob = lab[y0:y1, x0:x1] == c
         dist = cv2.distanceTransform((~blob).astype(np.uint8), cv2.DIST_L2, 5)
-        face = (dist > reach + 2) & (dist <= pad) & region[y0:y1, x0:x1] & ~cavities[y0:y1, x0:x1]
-        if face.sum() < 20:
-            continue
-        crop = blur[y0:y1, x0:x1]
-        lit = (crop > robust_level(crop[face], k_sigma)) & (dist <= reach) & region[y0:y1, x0:x1]
-        _, parts = cv2.connectedComponents((blob | lit).astype(np.uint8), connectivity=8)
-        out[y0:y1, x0:x1] |= np.isin(parts, np.unique(parts[blob]))
-    closed = cv2.morphologyEx(out.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8)) > 0
-    return closed & region
+        labels = np.full(blob.shape, cv2.GC_BGD, np.uint8)
+        labels[dist <= pad] = cv2.GC_PR_BGD
+        labels[dist <= reach] = cv2.GC_PR_FGD
+        labels[cv2.erode(blob.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0] = cv2.GC_FGD
+        crop = cv2.cvtColor(np.ascontiguousarray(image[y0:y1, x0:x1], np.uint8), cv2.COLOR_GRAY2BGR)
+        fg_seed = (labels == cv2.GC_FGD) | (labels == cv2.GC_PR_FGD)
+        if fg_seed.sum() < GRABCUT_MIN_SAMPLES or (~fg_seed).sum() < GRABCUT_MIN_SAMPLES:
+            continue  # too few pixels of either side to fit its mixture
+        models = np.zeros((1, 65)), np.zeros((1, 65))
+        cv2.setRNGSeed(GRABCUT_SEED)  # its mixtures start from k-means on the thread's RNG
+        cv2.grabCut(crop, labels, None, *models, iterations, cv2.GC_INIT_WITH_MASK)
+        fg = (labels == cv2.GC_FGD) | (labels == cv2.GC_PR_FGD)
+        _, parts = cv2.connectedComponents(fg.astype(np.uint8), connectivity=8)
+        core = np.unique(parts[blob & fg])
+        out[y0:y1, x0:x1] |= np.isin(parts, core[core > 0]) & region[y0:y1, x0:x1]
+    return out
 
 
 def _open(mask: np.ndarray) -> np.ndarray:
@@ -230,7 +242,7 @@ class DetectionEvidence:
         *,
         crack_seg: CrackSegmentation,
         tolerance_ns: int = 1_000_000,
-        spall_seg: tuple[float, float, float, float | None, float | None] | None = None,
+        spall_seg: tuple[float, float, float, float | None, bool] | None = None,
     ):
         from deepinspect.detections import read_detections
 
@@ -243,8 +255,8 @@ class DetectionEvidence:
         self.thresholds = thresholds or {"crack": 0.5, "spalling": 0.5}
         self.crack_seg = crack_seg
         self.tolerance_ns = tolerance_ns
-        # (block_windows, k_sigma, min_size, k_sigma_low) of `spall_pixels` and the k_sigma of
-        # `lit_walls` (None: not looked for) (MeasureConfig.spall_seg_*); None: off
+        # (block_windows, k_sigma, min_size, k_sigma_low) of `spall_pixels` and whether the
+        # cavities' openings are looked for (`cavity_openings`) (MeasureConfig.spall_seg_*); None: off
         self.spall_seg = spall_seg
         for f in self.frames:
             missing = set(DEFECT_CLASSES) - set(f.classes)
@@ -302,12 +314,12 @@ class DetectionEvidence:
         with np.errstate(invalid="ignore", divide="ignore"):
             probs = acc / n[..., None]
         mask = crack_pixels(image, crack_region, self.crack_seg, gsd_m_per_px)
-        spall = lit = None
+        spall = opening = None
         if self.spall_seg is not None:
-            *seg, k_lit = self.spall_seg
+            *seg, openings = self.spall_seg
             spall = spall_pixels(image, spall_region, float(np.median(spall_w or [0])), *seg)
-            if k_lit is not None:
-                lit = lit_walls(image, spall_region, spall, k_lit)
+            if openings:
+                opening = cavity_openings(image, spall_region, spall)
         return ImageEvidence(
             probs,
             mask,
@@ -315,7 +327,7 @@ class DetectionEvidence:
             np.asarray(box_cls, np.int64),
             spall,
             spall_region if spall is not None else None,
-            lit,
+            opening,
         )
 
 

@@ -112,7 +112,7 @@ def _evidence(flight: FlightLog, detections, cfg: RegistrationConfig) -> Evidenc
                     m.spall_seg_k_sigma,
                     m.spall_seg_min_size_windows,
                     m.spall_seg_k_sigma_low,
-                    m.spall_seg_k_sigma_lit,
+                    m.spall_seg_openings,
                 )
                 if m.spall_seg
                 else None

@@ -11,7 +11,7 @@ from scipy.spatial import cKDTree
 
 from flightlog import CLASS_ID, DEFECT_CLASSES
 from registration.config import RegionConfig, VoteConfig
-from registration.evidence import LIT_WALL_SHARE
+from registration.evidence import OPENING_REACH_SHARE
 from registration.fusion import SurfaceMap
 from registration.vote import CellVotes
 
@@ -54,7 +54,7 @@ def group_regions(
     classes in `cfg.fine_needs_votes` a group of fine pixels only, which the vote did not decide,
     is dropped; for those in `cfg.require_fine` a group without fine pixels is; for those in
     `cfg.cut_needs_mean_vote` a cut part whose cells are not voted the class on average is. A
-    spall part that stands then takes its lit walls' cells (`_with_lit_cells`)."""
+    spall part that stands then takes the cells of the rest of its opening (`_with_opening_cells`)."""
     decided = votes.decide(vote_cfg)
     probs = votes.mean()
     area = surface.vertex_area_m2
@@ -64,9 +64,9 @@ def group_regions(
         SPALLING: (votes.spall_seen >= vote_cfg.min_views)
         & (votes.spall_fraction() >= vote_cfg.spall_min_fraction),
     }
-    # cells on a cavity with its lit walls (all False where those were not looked for)
-    lit = (votes.spall_seen >= vote_cfg.min_views) & (
-        votes.spall_lit_fraction() >= vote_cfg.spall_min_fraction
+    # cells on a cavity's whole opening (all False where openings were not looked for)
+    opening = (votes.spall_seen >= vote_cfg.min_views) & (
+        votes.spall_opening_fraction() >= vote_cfg.spall_min_fraction
     )
     out: list[Region] = []
     for cls in (SPALLING, CRACK):
@@ -87,32 +87,36 @@ def group_regions(
                     and not (np.nan_to_num(probs[part, cls]).mean() >= vote_cfg.thresholds.get(name, 0.5))
                 ):
                     continue  # the pixels lie where the views mostly voted another class
-                if cut and cls == SPALLING and lit.any():
-                    part = _with_lit_cells(surface, part, lit, cfg.merge_gap_m.get(name, 0.02))
+                if cut and cls == SPALLING and opening.any():
+                    part = _with_opening_cells(surface, part, opening, cfg.merge_gap_m.get(name, 0.02))
                 small = area[part].sum() < cfg.min_area_m2.get(name, 0.0)
                 if len(part) >= cfg.min_cells.get(name, 1) and not small:
                     out.append(Region(cls, part, cut))
     return out
 
 
-def _with_lit_cells(
-    surface: SurfaceMap, part: np.ndarray, lit: np.ndarray, gap_m: float, wall_share: float = LIT_WALL_SHARE
+def _with_opening_cells(
+    surface: SurfaceMap,
+    part: np.ndarray,
+    opening: np.ndarray,
+    gap_m: float,
+    reach_share: float = OPENING_REACH_SHARE,
 ) -> np.ndarray:
-    """A spall's cavity cells with the cells of its lit walls (`lit`, bool per cell: the cavities
-    with their lit walls in enough views) connected to them and no farther from them than
-    `wall_share` of the cavity's radius (of a disc of its area), as in the images. The walls join
-    after the region's tests, which the cavity's dark part alone passes or fails: the walls' cells
-    lie at its edge, where the classifier's windows vote it less."""
+    """A spall's cavity cells with the cells of the rest of its opening (`opening`, bool per cell:
+    on the cavities' whole openings in enough views) connected to them and no farther from them
+    than `reach_share` of the cavity's radius (of a disc of its area), as in the images. The
+    walls and rim join after the region's tests, which the cavity's dark core alone passes or
+    fails: their cells lie at its edge, where the classifier's windows vote it less."""
     v = surface.vertices_world
     radius = np.sqrt(float(surface.vertex_area_m2[part].sum()) / np.pi)
     centre = v[part].mean(axis=0)
-    reach = float(np.linalg.norm(v[part] - centre, axis=1).max()) + wall_share * radius
-    cand = np.nonzero(lit & (np.linalg.norm(v - centre, axis=1) <= reach))[0]
+    reach = float(np.linalg.norm(v[part] - centre, axis=1).max()) + reach_share * radius
+    cand = np.nonzero(opening & (np.linalg.norm(v - centre, axis=1) <= reach))[0]
     cand = cand[~np.isin(cand, part)]
     if len(cand) == 0:
         return part
     dist, _ = cKDTree(v[part]).query(v[cand])
-    cand = cand[dist <= wall_share * radius]
+    cand = cand[dist <= reach_share * radius]
     cells = np.concatenate([part, cand])
     labels = cluster_cells(v[cells], gap_m)
     return cells[np.isin(labels, np.unique(labels[: len(part)]))]

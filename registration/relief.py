@@ -238,10 +238,11 @@ class ReliefAccumulator:
         `cfg.segment_grow_depths` times that depth away from them, or None (off, too shallow to
         tell, or grown past `cfg.segment_grow_max` times the cells' area).
 
-        The images segment a cavity's dark core (its lit walls and rim read as concrete), and the
-        layers' depth is blurred past its wall (correlation windows, smoothing), so neither outline
-        is the cavity's: a blurred wall crosses half its depth where the wall is, and a wall of
-        broken concrete (45 degrees or steeper) runs out no farther than the cavity is deep.
+        The images segment a cavity's dark core, the rest of its opening at best in part
+        (`evidence.cavity_openings`), and the layers' depth is blurred past its wall (correlation
+        windows, smoothing), so neither outline is the cavity's: a blurred wall crosses half its
+        depth where the wall is, and a wall of broken concrete (45 degrees or steeper) runs out no
+        farther than the cavity is deep.
         `depth`: below the plane levelled outside the depression (m, >= 0)."""
         c = self.cfg
         if c.segment_grow_fraction <= 0:

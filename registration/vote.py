@@ -49,7 +49,7 @@ class CellVotes:
     spall_sum: np.ndarray = field(init=False)
     spall_weight: np.ndarray = field(init=False)
     spall_seen: np.ndarray = field(init=False)
-    spall_lit_sum: np.ndarray = field(init=False)
+    spall_opening_sum: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
         self.prob_sum = np.zeros((self.n_cells, len(DEFECT_CLASSES)))
@@ -61,8 +61,8 @@ class CellVotes:
         self.spall_sum = np.zeros(self.n_cells)  # per view: weight x share of the rays on a cavity
         self.spall_weight = np.zeros(self.n_cells)
         self.spall_seen = np.zeros(self.n_cells, np.int32)  # views that looked for a cavity on the cell
-        # as spall_sum, for the cavities with their lit walls (ImageEvidence.spall_lit_mask)
-        self.spall_lit_sum = np.zeros(self.n_cells)
+        # as spall_sum, for the cavities' whole openings (ImageEvidence.spall_opening_mask)
+        self.spall_opening_sum = np.zeros(self.n_cells)
 
     def mean(self) -> np.ndarray:
         """(N, C) weighted mean probabilities (NaN for cells no view classified)."""
@@ -80,9 +80,9 @@ class CellVotes:
         rays on one (0.5: the cavity's outline, like a pixel's majority)."""
         return self._per_spall_weight(self.spall_sum)
 
-    def spall_lit_fraction(self) -> np.ndarray:
-        """(N,) as `spall_fraction`, for the cavities with their lit walls."""
-        return self._per_spall_weight(self.spall_lit_sum)
+    def spall_opening_fraction(self) -> np.ndarray:
+        """(N,) as `spall_fraction`, for the cavities' whole openings."""
+        return self._per_spall_weight(self.spall_opening_sum)
 
     def _per_spall_weight(self, sums: np.ndarray) -> np.ndarray:
         return np.where(self.spall_weight > 0, sums / np.maximum(self.spall_weight, 1e-12), 0.0)
@@ -204,15 +204,15 @@ class MultiViewVoter:
             if use.any():
                 masks = [
                     m[self.rays.v, self.rays.u][use]
-                    for m in (ev.spall_mask, ev.spall_lit_mask)
+                    for m in (ev.spall_mask, ev.spall_opening_mask)
                     if m is not None
                 ]
-                looked, _, w, on, *lit = _per_cell(vid[use], w_ray[use], *masks, n_cells=n_cells)
+                looked, _, w, on, *opening = _per_cell(vid[use], w_ray[use], *masks, n_cells=n_cells)
                 votes.spall_sum[looked] += w * on
                 votes.spall_weight[looked] += w
                 votes.spall_seen[looked] += 1
-                if lit:
-                    votes.spall_lit_sum[looked] += w * lit[0]
+                if opening:
+                    votes.spall_opening_sum[looked] += w * opening[0]
         if ev.crack_mask.any():
             yy, xx = np.nonzero(ev.crack_mask)
             d = PixelRays.of(self.cam, np.stack([xx, yy], axis=1).astype(np.float64))

@@ -11,7 +11,14 @@ import pytest
 
 from flightlog import CLASS_ID, DEFECT_CLASSES, CameraCalibration
 from registration.config import RegionConfig, VoteConfig
-from registration.evidence import CrackSegmentation, ImageEvidence, crack_pixels, lit_walls, spall_pixels
+from registration.evidence import (
+    OPENING_REACH_SHARE,
+    CrackSegmentation,
+    ImageEvidence,
+    cavity_openings,
+    crack_pixels,
+    spall_pixels,
+)
 from registration.fusion import SurfaceMap
 from registration.regions import group_regions
 from registration.vote import CellVotes, MultiViewVoter
@@ -76,36 +83,45 @@ def test_spall_pixels_hysteresis_takes_the_cavitys_lit_wall(seed):
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_spall_pixels_lit_walls_take_the_sunlit_wall_not_the_bright_mottling_beyond(seed):
-    """A cavity whose wall on one side faces the sun and reads brighter than the face: the
-    black-hat finds only the dark part; with lit walls the cavity takes the bright crescent it
-    touches, and of a bright streak of the surface that runs off from it only the first pixels."""
+def test_cavity_openings_take_the_sunlit_wall_and_rim_not_the_bright_mottling_beyond(seed):
+    """A cavity whose wall on one side faces the sun and reads brighter than the face, inside a
+    freshly broken rim a little lighter than the face: the black-hat finds only the dark core; the
+    opening takes the bright crescent and the rim, and of a bright streak of the surface that
+    runs off from it no more than GrabCut's crop: a radius and the reach beyond the core."""
     h, w = 200, 260
     img = _concrete(h, w, 7 + seed)
     yy, xx = np.mgrid[0:h, 0:w]
     rng = np.random.default_rng(8 + seed)
     r2 = (xx - 100) ** 2 + (yy - 100) ** 2
-    cavity = r2 <= 20**2
-    wall = cavity & ((xx - 98) ** 2 + (yy - 98) ** 2 > 17.5**2)  # a crescent on the lower right
-    img[cavity] = 75.0 + rng.normal(0.0, 12.0, int(cavity.sum()))
+    opening = r2 <= 24**2
+    rim = opening & (r2 > 20**2)  # 4 px of lighter concrete
+    wall = (r2 <= 20**2) & ((xx - 98) ** 2 + (yy - 98) ** 2 > 17.5**2)  # a crescent on the lower right
+    img[opening] = 75.0 + rng.normal(0.0, 12.0, int(opening.sum()))
+    img[rim] = 175.0 + rng.normal(0.0, 6.0, int(rim.sum()))
     img[wall] = 215.0 + rng.normal(0.0, 6.0, int(wall.sum()))
-    streak = (np.abs(yy - 100) <= 2) & (xx < 80) & (xx > 20)  # bright mottling touching it
+    streak = (np.abs(yy - 100) <= 2) & (xx < 76) & (xx > 5)  # bright mottling touching it
     img[streak] = 200.0
     img = np.clip(img, 0, 255).astype(np.uint8)
     region = np.ones((h, w), bool)
     args = dict(window_px=60.0, block_windows=1.5, k_sigma=3.0, min_size=0.16)
-    plain = spall_pixels(img, region, **args)
-    lit = lit_walls(img, region, plain, k_sigma=3.0)
-    assert wall.sum() > 0.2 * cavity.sum()
-    assert (plain & wall).sum() < 0.4 * wall.sum()
-    assert (lit & wall).sum() >= 0.9 * wall.sum() and (lit & cavity).sum() >= 0.95 * cavity.sum()
-    # the growth reaches 0.4 of the dark part's radius (+ the closing's pixel), so of the streak
-    # only its first pixels
-    reach = 0.4 * np.sqrt(plain.sum() / np.pi) + 1.5
-    from_dark = cv2.distanceTransform((~plain).astype(np.uint8), cv2.DIST_L2, 5)
-    assert (from_dark[lit] <= reach).all() and streak[from_dark > reach].any()
-    near = cv2.dilate((cavity | streak).astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
-    assert (lit & ~plain & ~near).sum() <= 0.02 * cavity.sum()  # the face's noise is not taken
+    core = spall_pixels(img, region, **args)
+    grown = cavity_openings(img, region, core)
+    assert (core & (wall | rim)).sum() < 0.3 * (wall | rim).sum()
+    assert (core & opening).sum() < 0.75 * opening.sum()
+    assert (grown & (wall | rim)).sum() >= 0.9 * (wall | rim).sum()
+    assert (grown & opening).sum() >= 0.95 * opening.sum()
+    radius = np.sqrt(core.sum() / np.pi)
+    crop = radius + OPENING_REACH_SHARE * radius + 4.0
+    from_core = cv2.distanceTransform((~core).astype(np.uint8), cv2.DIST_L2, 5)
+    assert (from_core[grown] <= crop).all() and streak[from_core > crop].any()
+    # the face's noise is not taken (the smoothness term rounds the streak off by a few pixels)
+    near = cv2.dilate(opening.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
+    near |= cv2.dilate(streak.astype(np.uint8), np.ones((21, 21), np.uint8)) > 0
+    assert (grown & ~near).sum() <= 0.02 * opening.sum()
+    # outside the classifier's windows nothing is grown
+    inside = np.zeros((h, w), bool)
+    inside[:, 100:] = True
+    assert not (cavity_openings(img, inside, core & inside) & ~inside).any()
 
 
 def test_crack_pixels_keep_the_sharp_line_not_a_broad_stain():
@@ -220,22 +236,24 @@ def test_regions_are_cut_to_fine_cells_and_need_votes_pixels_and_a_mean_vote():
     assert set(np.flatnonzero(edge_cavity)) in cut
 
 
-def test_a_spall_region_takes_its_lit_wall_cells_after_the_mean_vote():
-    """The cavity's dark cells pass the mean-vote test, with its lit wall beyond the windows' edge
-    (voted plain concrete) they would not: the wall's cells join the region after the test, as
-    far out as 0.4 of the cavity's radius. Lit cells beyond that or apart from it do not."""
+def test_a_spall_region_takes_the_rest_of_its_opening_after_the_mean_vote():
+    """The cavity's dark cells pass the mean-vote test, with the rest of its opening beyond the
+    windows' edge (voted plain concrete) they would not: the opening's cells join the region after
+    the test, as far out as 0.6 of the cavity's radius. Opening cells beyond that or apart from it
+    do not."""
     n = 60
     surface, votes = _plain_concrete(n, views := 6)
     decided = _block(n, 5, 5, 20)  # the spalling windows (columns and rows 5-24), spalling at 0.55
     votes.prob_sum[decided, 0] = 0.45 * views
     votes.prob_sum[decided, SPALLING] = 0.55 * views
     dark = _block(n, 15, 15, 10)  # the cavity's dark part, inside the windows
-    # its lit wall beyond them, where the views voted concrete: 2 cm, within 0.4 of the dark
-    # part's radius (5.6 cm), and lit cells of the face that carry on from it, farther out
+    # the rest of its opening beyond them, where the views voted concrete: 3 cm, within 0.6 of
+    # the dark part's radius (5.6 cm), and opening cells of the face that carry on from it,
+    # farther out
     ix = np.mgrid[0:n, 0:n][1].ravel()
-    wall = _block(n, 25, 15, 10) & (ix <= 26)
-    beyond = _block(n, 25, 15, 10) & (ix > 26)
-    apart = _block(n, 40, 15, 4)  # lit pixels of the face, away from the cavity
+    wall = _block(n, 25, 15, 10) & (ix <= 27)
+    beyond = _block(n, 25, 15, 10) & (ix > 27)
+    apart = _block(n, 40, 15, 4)  # opening pixels of the face, away from the cavity
     votes.spall_seen[:] = views
     votes.spall_weight[:] = views
     votes.spall_sum[dark] = 5.0
@@ -244,8 +262,8 @@ def test_a_spall_region_takes_its_lit_wall_cells_after_the_mean_vote():
     ]
     # the dark cells with the wall's fail the mean vote ...
     assert np.nan_to_num(votes.mean()[dark | wall, SPALLING]).mean() < 0.5
-    # ... yet with the lit walls the region keeps them: they join after its tests
-    votes.spall_lit_sum[dark | wall | beyond | apart] = 5.0
+    # ... yet with the openings the region keeps them: they join after its tests
+    votes.spall_opening_sum[dark | wall | beyond | apart] = 5.0
     regions = group_regions(surface, votes, VoteConfig(), RegionConfig())
     assert [set(r.cells) for r in regions] == [set(np.flatnonzero(dark | wall))]
 
