@@ -141,8 +141,8 @@ class MeasureConfig(_Model):
     # spall over the dark face around it to twice its area: README)
     spall_seg_k_sigma_low: float | None = Field(None, gt=0.0)
     # openings: each cavity found is grown by GrabCut over the rest of its opening (its sunlit
-    # wall, its lighter rim), no farther out than 0.6 of its radius (evidence.cavity_openings); a
-    # spall region that stands on its dark cells then takes those cells too
+    # wall, its lighter rim; evidence.cavity_openings); a spall region that stands on its dark
+    # cells then takes those cells too, no farther out than 0.6 of its radius
     # (regions._with_opening_cells). Off: the dark cores only (README)
     spall_seg_openings: bool = True
     spall_seg_min_size_windows: float = Field(0.16, ge=0.0)  # 4 cm at 0.25 m windows; tie holes 2.5 cm
