@@ -57,15 +57,12 @@ def blackhat(image: np.ndarray, size_px: int, blur_px: int) -> np.ndarray:
     return cv2.morphologyEx(blur, cv2.MORPH_BLACKHAT, k).astype(np.float32)
 
 
-def robust_level(vals: np.ndarray, k_sigma: float) -> float:
-    """The values' median + k robust sigma (MAD)."""
-    med = float(np.median(vals))
-    return med + k_sigma * (1.4826 * float(np.median(np.abs(vals - med))) + 1e-3)
-
-
 def above_robust(values: np.ndarray, region: np.ndarray, k_sigma: float) -> np.ndarray:
     """Pixels of `region` whose value is above the region's median + k robust sigma (MAD)."""
-    return (values > robust_level(values[region], k_sigma)) & region
+    vals = values[region]
+    med = float(np.median(vals))
+    sigma = 1.4826 * float(np.median(np.abs(vals - med))) + 1e-3
+    return (values > med + k_sigma * sigma) & region
 
 
 @dataclass(frozen=True)
@@ -192,10 +189,10 @@ def cavity_openings(
         labels[dist <= pad] = cv2.GC_PR_BGD
         labels[dist <= reach] = cv2.GC_PR_FGD
         labels[cv2.erode(blob.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0] = cv2.GC_FGD
-        crop = cv2.cvtColor(np.ascontiguousarray(image[y0:y1, x0:x1], np.uint8), cv2.COLOR_GRAY2BGR)
         fg_seed = (labels == cv2.GC_FGD) | (labels == cv2.GC_PR_FGD)
         if fg_seed.sum() < GRABCUT_MIN_SAMPLES or (~fg_seed).sum() < GRABCUT_MIN_SAMPLES:
             continue  # too few pixels of either side to fit its mixture
+        crop = cv2.cvtColor(np.ascontiguousarray(image[y0:y1, x0:x1], np.uint8), cv2.COLOR_GRAY2BGR)
         models = np.zeros((1, 65)), np.zeros((1, 65))
         cv2.setRNGSeed(GRABCUT_SEED)  # its mixtures start from k-means on the thread's RNG
         cv2.grabCut(crop, labels, None, *models, iterations, cv2.GC_INIT_WITH_MASK)
