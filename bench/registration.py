@@ -64,7 +64,10 @@ _spec.loader.exec_module(_scans)
 # cavities segmented in the images grown over the connected pixels above 2 sigma
 # (`MeasureConfig.spall_seg_k_sigma_low`; off by default), "relief-dark": the cavities' dark
 # cores only, not grown over their openings (`MeasureConfig.spall_seg_openings` False; the
-# previous default), "relief-any-facing": defects kept
+# previous default), "relief-as-flown": each spall's views voted as their poses have them, not
+# aligned to the map first (`ViewAlignConfig.enabled` False; the previous default),
+# "relief-range-weighted": the cavity vote weighing a view by range^-2 (`VoteConfig.cavity_range_exp`;
+# off by default), "relief-any-facing": defects kept
 # whichever way their surface faces (`StructureMaskConfig.max_normal_angle_deg` None; the
 # previous default), "relief-unsplit": one crack per group of windows, however far apart its crack
 # pixels lie (`RegionConfig.crack_split_gap_m` None; the previous default), "relief-near": depth
@@ -92,6 +95,8 @@ CONFIGS = (
     "relief-grown",
     "relief-hysteresis",
     "relief-dark",
+    "relief-as-flown",
+    "relief-range-weighted",
     "relief-any-facing",
     "relief-unsplit",
     "relief-near",
@@ -132,6 +137,8 @@ VARIANTS: dict[str, dict[str, object]] = {
     "relief-grown": {"relief.segment_grow_fraction": 0.5},
     "relief-hysteresis": {"measure.spall_seg_k_sigma_low": 2.0},
     "relief-dark": {"measure.spall_seg_openings": False},
+    "relief-as-flown": {"view_align.enabled": False},
+    "relief-range-weighted": {"vote.cavity_range_exp": 2.0},
     "relief-any-facing": {"structure.max_normal_angle_deg": None},
     "relief-unsplit": {"regions.crack_split_gap_m": None},
     "relief-near": {"depth.max_depth_m": 2.5},

@@ -55,6 +55,24 @@ class VoteConfig(_Model):
     max_range_m: float = Field(4.0, gt=0.0)
     crack_min_fraction: float = Field(0.3, gt=0.0, le=1.0)  # share of views with crack pixels on a cell
     spall_min_fraction: float = Field(0.5, gt=0.0, le=1.0)  # mean share of a cell's rays on a cavity
+    # in the cavity vote a view also weighs range^-this on a cell (its pixels there; vote.py); off:
+    # it helped a spall seen from afar, and widened two smeared ones (README)
+    cavity_range_exp: float = Field(0.0, ge=0.0)
+
+
+class ViewAlignConfig(_Model):
+    """Each spall region's views aligned to the map's texture before its cavities are voted again
+    (registration/view_align.py)."""
+
+    enabled: bool = True
+    margin_px: int = Field(12, ge=2)  # the patch: the region's radius plus `search_m`, plus this
+    search_m: float = Field(0.03, ge=0.0)  # the vote again reaches this far beyond the region's cells
+    blur_px: float = Field(1.0, ge=0.0)  # the view's patch is blurred like the map's texture (1 cm cells)
+    iterations: int = Field(100, ge=1)  # ECC iterations at most
+    min_cc: float = Field(0.6, gt=0.0, le=1.0)  # correlation a view's aligned patch needs
+    max_shift_m: float = Field(0.06, gt=0.0)  # views moved farther (along the face) are left out
+    min_map_share: float = Field(0.9, gt=0.0, le=1.0)  # share of the patch the map must cover
+    min_views: int = Field(3, ge=1)  # fewer aligned views: the region stays as voted
 
 
 class RegionConfig(_Model):
@@ -343,6 +361,7 @@ class RegistrationConfig(_Model):
     vote: VoteConfig = Field(default_factory=VoteConfig)
     regions: RegionConfig = Field(default_factory=RegionConfig)
     measure: MeasureConfig = Field(default_factory=MeasureConfig)
+    view_align: ViewAlignConfig = Field(default_factory=ViewAlignConfig)
     relief: ReliefConfig = Field(default_factory=ReliefConfig)
     geometric: GeometricConfig = Field(default_factory=GeometricConfig)
     georef: GeorefConfig = Field(default_factory=GeorefConfig)

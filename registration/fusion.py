@@ -4,6 +4,7 @@ surface map it yields: a triangle mesh whose vertices are the map's surface cell
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -25,9 +26,10 @@ class SurfaceMap:
     def __len__(self) -> int:
         return len(self.vertices_world)
 
-    @property
+    @cached_property
     def vertex_area_m2(self) -> np.ndarray:
-        """Area of each cell: a third of the area of every triangle around the vertex."""
+        """Area of each cell: a third of the area of every triangle around the vertex (computed once:
+        the map does not change)."""
         v, t = self.vertices_world, self.triangles
         a = 0.5 * np.linalg.norm(np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]]), axis=1)
         out = np.zeros(len(v))

@@ -283,15 +283,23 @@ def _measure(
     probs = voter.votes.mean()
     frac = voter.votes.crack_fraction()
 
-    def images(index: int):
+    @lru_cache(maxsize=64)  # a view of two regions, and of a crack's widths
+    def view_evidence(index: int):
         pair = pairs.get(index)
         if pair is None:
             return None
         from flightlog import read_gray
 
         img = read_gray(pair.left)
-        ev = evidence.evidence(pair.t_ns, img, gsd.get(index))  # the crack pixels the vote saw
-        return None if ev is None else (img, ev.crack_mask)
+        ev = evidence.evidence(pair.t_ns, img, gsd.get(index))  # what the vote saw
+        return None if ev is None else (img, ev)
+
+    def images(index: int):
+        got = view_evidence(index)
+        return None if got is None else (got[0], got[1].crack_mask)
+
+    if cfg.view_align.enabled:
+        regions = _aligned(regions, surface, frames, voter, view_evidence, cfg)
 
     defects = []
     counters = {"crack": 0, "spalling": 0}
@@ -317,6 +325,38 @@ def _measure(
         cell_class[d.cells] = CLASS_ID[d.kind]
     times.measure_s += time.perf_counter() - t0
     return defects, cell_class
+
+
+def _aligned(regions, surface: SurfaceMap, frames: FrameSource, voter: MultiViewVoter, view_evidence, cfg):
+    """Spall regions cut again from the vote of their views aligned to the map (view_align.py)."""
+    from registration.view_align import RegionAligner
+
+    aligner = RegionAligner(
+        surface,
+        frames.cam,
+        voter.records,
+        view_evidence,
+        cfg.vote,
+        cfg.view_align,
+        cfg.regions.merge_gap_m.get("spalling", 0.02),
+    )
+    out = []
+    for r in regions:
+        if r.kind == "spalling" and r.fine:
+            refined, shifts = aligner.refine(r)
+            if shifts:
+                moved = np.median([np.hypot(s.du_px, s.dv_px) for s in shifts])
+                log.info(
+                    "spall region of %d cells: %d views aligned to the map (median shift %.1f px), "
+                    "%d cells after the vote again",
+                    len(r.cells),
+                    len(shifts),
+                    moved,
+                    len(refined.cells),
+                )
+            r = refined
+        out.append(r)
+    return out
 
 
 def _relief(

@@ -6,6 +6,13 @@ The average is weighted by how well each view places its pixels on the surface: 
 placement error on the surface grows as 1 / cos(incidence) (a pose or depth error moves an oblique
 ray's hit along the surface), so a view weighs cos(incidence)^`VoteConfig.incidence_weight_exp`
 (2: inverse variance). Counts of views (coverage, `min_views`) are not weighted.
+
+The cavity vote (the segmented cavities and their openings, whose outlines give a spall's area) can
+also be weighted by resolution: a view weighs range^-`VoteConfig.cavity_range_exp` on a cell (2: in
+proportion to the pixels it puts there), since a cavity seen from twice the standoff is segmented
+smaller and the many far views of a spall outvote its few near ones at the outline. Off by default:
+with the true poses it helps, but where the trajectory smears a spall's views it leaves fewer views
+to average the smear out (README).
 """
 
 from __future__ import annotations
@@ -207,7 +214,8 @@ class MultiViewVoter:
                     for m in (ev.spall_mask, ev.spall_opening_mask)
                     if m is not None
                 ]
-                looked, _, w, on, *opening = _per_cell(vid[use], w_ray[use], *masks, n_cells=n_cells)
+                w_cavity = w_ray[use] * rng[use] ** -self.cfg.cavity_range_exp
+                looked, _, w, on, *opening = _per_cell(vid[use], w_cavity, *masks, n_cells=n_cells)
                 votes.spall_sum[looked] += w * on
                 votes.spall_weight[looked] += w
                 votes.spall_seen[looked] += 1

@@ -313,12 +313,16 @@ def _uniform_evidence(crack: bool) -> ImageEvidence:
     return ImageEvidence(probs, np.full((H, W), crack), np.zeros((0, 4), np.int64), np.zeros(0, np.int64))
 
 
+def _voter_over_a_face(cfg: VoteConfig) -> tuple[SurfaceMap, MultiViewVoter, np.ndarray]:
+    """A 1 m square face, a voter over it and the face's centre."""
+    surface = _grid_surface(101)
+    cam = CameraCalibration(np.eye(4), (W, H), (200.0, 200.0, W / 2, H / 2))
+    return surface, MultiViewVoter(surface, cam, cfg), np.array([0.5, 0.5, 0.0])
+
+
 @pytest.mark.parametrize(("exp", "expected"), [(2.0, 0.25 / 1.25), (0.0, 0.5)])
 def test_an_oblique_view_weighs_cos_squared_of_its_incidence(exp: float, expected: float):
-    surface = _grid_surface(101)  # 1 m square
-    cam = CameraCalibration(np.eye(4), (W, H), (200.0, 200.0, W / 2, H / 2))
-    voter = MultiViewVoter(surface, cam, VoteConfig(pixel_step=1, incidence_weight_exp=exp))
-    centre = np.array([0.5, 0.5, 0.0])
+    surface, voter, centre = _voter_over_a_face(VoteConfig(pixel_step=1, incidence_weight_exp=exp))
     head_on = _looking_at(centre, centre + np.array([0.0, 0.0, 1.0]))
     voter.add_view(0, 0, head_on, _uniform_evidence(crack=False))
     oblique = np.radians(60.0)
@@ -330,3 +334,20 @@ def test_an_oblique_view_weighs_cos_squared_of_its_incidence(exp: float, expecte
     assert both.sum() >= 20  # both views counted on the cells around the centre, weights or not
     assert np.median(votes.mean()[both, CRACK]) == pytest.approx(expected, abs=0.02)
     assert np.median(votes.crack_fraction()[both]) == pytest.approx(expected, abs=0.02)
+
+
+@pytest.mark.parametrize(("exp", "expected"), [(2.0, 4.0 / 5.0), (0.0, 0.5)])
+def test_the_cavity_vote_weighs_a_view_by_its_pixels_on_the_cell(exp: float, expected: float):
+    surface, voter, centre = _voter_over_a_face(VoteConfig(pixel_step=1, cavity_range_exp=exp))
+    for index, (range_m, on_cavity) in enumerate([(0.5, True), (1.0, False)]):  # the near one: 4x the pixels
+        ev = _uniform_evidence(crack=False)
+        ev.spall_mask = np.full((H, W), on_cavity)
+        ev.spall_opening_mask = np.full((H, W), on_cavity)
+        voter.add_view(index, index, _looking_at(centre, centre + np.array([0.0, 0.0, range_m])), ev)
+    votes = voter.votes
+    near = np.linalg.norm(surface.vertices_world - centre, axis=1) <= 0.03
+    both = near & (votes.spall_seen == 2)
+    assert both.sum() >= 20
+    assert np.median(votes.spall_fraction()[both]) == pytest.approx(expected, abs=0.02)
+    assert np.median(votes.spall_opening_fraction()[both]) == pytest.approx(expected, abs=0.02)
+    assert np.median(votes.mean()[both, 0]) == pytest.approx(1.0)  # the classifier's vote: not by range
