@@ -46,6 +46,20 @@ class PatchShift:
     cc: float  # ECC's correlation coefficient after alignment
 
 
+@dataclass
+class _Patch:
+    """A square patch of a view around a region: its corner and size (px), the region's range (m),
+    and its pixels' columns, rows and ray directions (camera frame), row by row."""
+
+    u0: int
+    v0: int
+    n: int
+    range_m: float
+    u: np.ndarray
+    v: np.ndarray
+    dirs: np.ndarray
+
+
 def render_gray(surface: SurfaceMap, T_world_cam: np.ndarray, dirs_cam: np.ndarray) -> np.ndarray:
     """(N,) the map's grey level (0-1, barycentric) where the rays hit it, NaN on a miss."""
     o3d = import_open3d()
@@ -94,8 +108,8 @@ class RegionAligner:
         self.vote_cfg, self.cfg, self.merge_gap_m = vote_cfg, cfg, merge_gap_m
         self.f_px = float(cam.intrinsics[0])
 
-    def _patch(self, rec: ViewRecord, centre_world: np.ndarray, radius_m: float):
-        """(u0, v0, size, range m) of the square patch around the region in a view, or None."""
+    def _patch(self, rec: ViewRecord, centre_world: np.ndarray, radius_m: float) -> _Patch | None:
+        """The square patch around the region in a view, or None where it is not whole in it."""
         T_cam_world = np.linalg.inv(rec.T_world_cam)
         p = T_cam_world[:3, :3] @ centre_world + T_cam_world[:3, 3]
         if p[2] <= 0.05:
@@ -105,13 +119,15 @@ class RegionAligner:
         u0, v0 = round(float(u)) - half, round(float(v)) - half
         if u0 < 0 or v0 < 0 or u0 + 2 * half > self.cam.width or v0 + 2 * half > self.cam.height:
             return None  # the patch must lie whole in the image
-        return u0, v0, 2 * half, float(p[2])
+        n = 2 * half
+        uu, vv = np.meshgrid(np.arange(u0, u0 + n), np.arange(v0, v0 + n))
+        uu, vv = uu.ravel(), vv.ravel()
+        dirs = PixelRays.of(self.cam, np.stack([uu, vv], axis=1).astype(np.float64))
+        return _Patch(u0, v0, n, float(p[2]), uu, vv, dirs)
 
-    def shift(self, rec: ViewRecord, image: np.ndarray, patch) -> PatchShift | None:
-        u0, v0, n, range_m = patch
-        u, v = np.meshgrid(np.arange(u0, u0 + n), np.arange(v0, v0 + n))
-        dirs = PixelRays.of(self.cam, np.stack([u.ravel(), v.ravel()], axis=1).astype(np.float64))
-        tmpl = render_gray(self.surface, rec.T_world_cam, dirs).reshape(n, n)
+    def shift(self, rec: ViewRecord, image: np.ndarray, patch: _Patch) -> PatchShift | None:
+        u0, v0, n = patch.u0, patch.v0, patch.n
+        tmpl = render_gray(self.surface, rec.T_world_cam, patch.dirs).reshape(n, n)
         seen = np.isfinite(tmpl)
         if seen.mean() < self.cfg.min_map_share:
             return None
@@ -122,7 +138,7 @@ class RegionAligner:
         if got is None:
             return None
         du, dv, cc = got
-        if cc < self.cfg.min_cc or np.hypot(du, dv) * range_m / self.f_px > self.cfg.max_shift_m:
+        if cc < self.cfg.min_cc or np.hypot(du, dv) * patch.range_m / self.f_px > self.cfg.max_shift_m:
             return None
         return PatchShift(rec.index, du, dv, cc)
 
@@ -174,13 +190,10 @@ class RegionAligner:
             part = _with_opening_cells(s, part, open_cells, self.merge_gap_m)
         return Region(region.class_id, np.sort(part), region.fine), shifts
 
-    def _vote(self, rec, ev, patch, sh: PatchShift, near, core_sum, open_sum, weight, seen) -> None:
+    def _vote(self, rec, ev, patch: _Patch, sh: PatchShift, near, core_sum, open_sum, weight, seen) -> None:
         """Add one aligned view's cavity and opening masks to the region's vote (one ray a pixel)."""
-        u0, v0, n, _ = patch
-        u, v = np.meshgrid(np.arange(u0, u0 + n), np.arange(v0, v0 + n))
-        u, v = u.ravel(), v.ravel()
-        dirs = PixelRays.of(self.cam, np.stack([u, v], axis=1).astype(np.float64))
-        vid, _, w = cast_pixels(self.surface, rec.T_world_cam, dirs, self.vote_cfg)
+        u, v = patch.u, patch.v
+        vid, _, w = cast_pixels(self.surface, rec.T_world_cam, patch.dirs, self.vote_cfg)
         # the image shows what the map renders at pixel x at x + shift: read the masks there,
         # interpolated (a shift rounded to whole pixels would smear the views by up to half a pixel)
         us, vs = (u + sh.du_px).astype(np.float32), (v + sh.dv_px).astype(np.float32)
