@@ -30,7 +30,7 @@ from registration.config import ViewAlignConfig, VoteConfig
 from registration.evidence import ImageEvidence
 from registration.fusion import SurfaceMap
 from registration.regions import Region, _with_opening_cells, cluster_cells
-from registration.vote import PixelRays, ViewRecord, cast_pixels
+from registration.vote import PixelRays, ViewRecord, _per_cell, cast_pixels
 
 log = logging.getLogger(__name__)
 
@@ -203,13 +203,15 @@ class RegionAligner:
         if not ok.any():
             return
         opening_mask = ev.spall_opening_mask if ev.spall_opening_mask is not None else ev.spall_mask
-        vid, w = vid[ok], w[ok]
-        cnt = np.bincount(vid, minlength=len(core_sum))
-        cells = np.nonzero(cnt)[0]
-        mean = lambda x: np.bincount(vid, weights=x, minlength=len(core_sum))[cells] / cnt[cells]  # noqa: E731
-        w_cell = mean(w)
-        core_sum[cells] += w_cell * mean(_sample(ev.spall_mask, us, vs)[ok])
-        open_sum[cells] += w_cell * mean(_sample(opening_mask, us, vs)[ok])
+        cells, _, w_cell, on_core, on_opening = _per_cell(
+            vid[ok],
+            w[ok],
+            _sample(ev.spall_mask, us, vs)[ok],
+            _sample(opening_mask, us, vs)[ok],
+            n_cells=len(core_sum),
+        )
+        core_sum[cells] += w_cell * on_core
+        open_sum[cells] += w_cell * on_opening
         weight[cells] += w_cell
         seen[cells] += 1
 
