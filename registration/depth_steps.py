@@ -99,8 +99,7 @@ class DepthStepCollector:
                 continue
             d = self.rays_in_rect(v.vu[:, 1].astype(np.float64), v.vu[:, 0].astype(np.float64))
             d = d / np.linalg.norm(d, axis=1, keepdims=True)
-            R, o = v.T_world_rect[:3, :3], v.T_world_rect[:3, 3]
-            hit = surface.cast(np.broadcast_to(o, d.shape), d @ R.T)
+            hit = surface.cast_from(v.T_world_rect, d)
             ok = hit["vertex"] >= 0
             if not ok.any():
                 continue

@@ -61,9 +61,11 @@ class SurfaceMap:
             self._scene = scene
         return self._scene
 
-    def cast(self, origins: np.ndarray, dirs: np.ndarray) -> dict[str, np.ndarray]:
+    def cast(self, origins: np.ndarray, dirs: np.ndarray, grey: bool = False) -> dict[str, np.ndarray]:
         """Ray cast: t_hit (inf on a miss), the nearest vertex of the hit triangle (-1 on a miss) and the
-        cosine between the ray and the surface normal (positive when facing the ray)."""
+        cosine between the ray and the surface normal (positive when facing the ray); with `grey`,
+        also the map's grey level where the ray hits (0-1, barycentric over the triangle; NaN on a
+        miss)."""
         o3d = import_open3d()
         rays = np.concatenate([origins, dirs], axis=1).astype(np.float32)
         ans = self.scene.cast_rays(o3d.core.Tensor(rays))
@@ -72,6 +74,9 @@ class SurfaceMap:
         hit = np.isfinite(t)
         vid = np.full(len(t), -1, dtype=np.int64)
         cos = np.zeros(len(t), dtype=np.float32)
+        out = {"t_hit": t, "vertex": vid, "cos_incidence": cos}
+        if grey:
+            out["grey"] = np.full(len(t), np.nan)
         if hit.any():
             uv = ans["primitive_uvs"].numpy()[hit]
             bary = np.stack([1.0 - uv[:, 0] - uv[:, 1], uv[:, 0], uv[:, 1]], axis=1)
@@ -79,7 +84,16 @@ class SurfaceMap:
             vid[hit] = tri[np.arange(len(tri)), np.argmax(bary, axis=1)]
             n = ans["primitive_normals"].numpy()[hit]
             cos[hit] = np.abs(np.sum(n * dirs[hit], axis=1))
-        return {"t_hit": t, "vertex": vid, "cos_incidence": cos}
+            if grey:
+                out["grey"][hit] = np.sum(self.colors[tri, 0] * bary, axis=1)
+        return out
+
+    def cast_from(
+        self, T_world_cam: np.ndarray, dirs_cam: np.ndarray, grey: bool = False
+    ) -> dict[str, np.ndarray]:
+        """`cast` of rays from a camera at pose `T_world_cam`, directions `dirs_cam` in its frame."""
+        d = dirs_cam @ T_world_cam[:3, :3].T
+        return self.cast(np.broadcast_to(T_world_cam[:3, 3], d.shape), d, grey)
 
 
 class TsdfFusion:

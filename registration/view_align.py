@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from flightlog import CameraCalibration, import_open3d
+from flightlog import CameraCalibration
 from registration.config import ViewAlignConfig, VoteConfig
 from registration.evidence import ImageEvidence
 from registration.fusion import SurfaceMap
@@ -58,22 +58,6 @@ class _Patch:
     u: np.ndarray
     v: np.ndarray
     dirs: np.ndarray
-
-
-def render_gray(surface: SurfaceMap, T_world_cam: np.ndarray, dirs_cam: np.ndarray) -> np.ndarray:
-    """(N,) the map's grey level (0-1, barycentric) where the rays hit it, NaN on a miss."""
-    o3d = import_open3d()
-    d = dirs_cam @ T_world_cam[:3, :3].T
-    rays = np.concatenate([np.broadcast_to(T_world_cam[:3, 3], d.shape), d], axis=1).astype(np.float32)
-    ans = surface.scene.cast_rays(o3d.core.Tensor(rays))
-    hit = np.isfinite(ans["t_hit"].numpy())
-    out = np.full(len(d), np.nan)
-    if hit.any():
-        prim = ans["primitive_ids"].numpy().astype(np.int64)[hit]
-        uv = ans["primitive_uvs"].numpy()[hit]
-        bary = np.stack([1.0 - uv[:, 0] - uv[:, 1], uv[:, 0], uv[:, 1]], axis=1)
-        out[hit] = np.sum(surface.colors[surface.triangles[prim], 0] * bary, axis=1)
-    return out
 
 
 def align_patch(
@@ -125,22 +109,34 @@ class RegionAligner:
         dirs = PixelRays.of(self.cam, np.stack([uu, vv], axis=1).astype(np.float64))
         return _Patch(u0, v0, n, float(p[2]), uu, vv, dirs)
 
-    def shift(self, rec: ViewRecord, image: np.ndarray, patch: _Patch) -> PatchShift | None:
-        u0, v0, n = patch.u0, patch.v0, patch.n
-        tmpl = render_gray(self.surface, rec.T_world_cam, patch.dirs).reshape(n, n)
+    def shift(self, rec: ViewRecord, image: np.ndarray, patch: _Patch, hit: dict) -> PatchShift | None:
+        """Where the view's patch lies against the map's grey levels cast through it (`hit`: the
+        patch rays' `SurfaceMap.cast_from` with grey), or None (too little map, poor or too far)."""
+        n = patch.n
+        tmpl = hit["grey"].reshape(n, n)
         seen = np.isfinite(tmpl)
         if seen.mean() < self.cfg.min_map_share:
             return None
         tmpl = np.where(seen, tmpl, np.nanmean(tmpl)).astype(np.float32)
-        blurred = cv2.GaussianBlur(image.astype(np.float32) / 255.0, (0, 0), self.cfg.blur_px)
-        view = blurred[v0 : v0 + n, u0 : u0 + n]
-        got = align_patch(view, tmpl, self.cfg)
+        got = align_patch(self._blurred_patch(image, patch), tmpl, self.cfg)
         if got is None:
             return None
         du, dv, cc = got
         if cc < self.cfg.min_cc or np.hypot(du, dv) * patch.range_m / self.f_px > self.cfg.max_shift_m:
             return None
         return PatchShift(rec.index, du, dv, cc)
+
+    def _blurred_patch(self, image: np.ndarray, patch: _Patch) -> np.ndarray:
+        """The patch of the image (0-1) blurred as the whole image would be: blurred with the
+        kernel's reach of the image around it (clipped at the image's edges)."""
+        reach = int(np.ceil(4.0 * self.cfg.blur_px)) + 1
+        y0, x0 = max(patch.v0 - reach, 0), max(patch.u0 - reach, 0)
+        y1 = min(patch.v0 + patch.n + reach, image.shape[0])
+        x1 = min(patch.u0 + patch.n + reach, image.shape[1])
+        crop = image[y0:y1, x0:x1].astype(np.float32) / 255.0
+        blurred = cv2.GaussianBlur(crop, (0, 0), self.cfg.blur_px)
+        r, c = patch.v0 - y0, patch.u0 - x0
+        return np.ascontiguousarray(blurred[r : r + patch.n, c : c + patch.n])
 
     def refine(self, region: Region) -> tuple[Region, list[PatchShift]]:
         """The region cut again from the vote of its aligned views, and their shifts; the region
@@ -166,11 +162,12 @@ class RegionAligner:
             image, ev = got
             if ev.spall_mask is None:
                 continue
-            sh = self.shift(rec, image, patch)
+            hit = self.surface.cast_from(rec.T_world_cam, patch.dirs, grey=True)
+            sh = self.shift(rec, image, patch, hit)
             if sh is None:
                 continue
             shifts.append(sh)
-            self._vote(rec, ev, patch, sh, near, core_sum, open_sum, weight, seen)
+            self._vote(rec, ev, patch, sh, hit, near, core_sum, open_sum, weight, seen)
         if len(shifts) < self.cfg.min_views:
             return region, []
         with np.errstate(invalid="ignore", divide="ignore"):
@@ -190,10 +187,13 @@ class RegionAligner:
             part = _with_opening_cells(s, part, open_cells, self.merge_gap_m)
         return Region(region.class_id, np.sort(part), region.fine), shifts
 
-    def _vote(self, rec, ev, patch: _Patch, sh: PatchShift, near, core_sum, open_sum, weight, seen) -> None:
-        """Add one aligned view's cavity and opening masks to the region's vote (one ray a pixel)."""
+    def _vote(
+        self, rec, ev, patch: _Patch, sh: PatchShift, hit: dict, near, core_sum, open_sum, weight, seen
+    ) -> None:
+        """Add one aligned view's cavity and opening masks to the region's vote (one ray a pixel;
+        `hit`: the patch rays' cast)."""
         u, v = patch.u, patch.v
-        vid, _, w = cast_pixels(self.surface, rec.T_world_cam, patch.dirs, self.vote_cfg)
+        vid, _, w = cast_pixels(self.surface, rec.T_world_cam, patch.dirs, self.vote_cfg, hit)
         # the image shows what the map renders at pixel x at x + shift: read the masks there,
         # interpolated (a shift rounded to whole pixels would smear the views by up to half a pixel)
         us, vs = (u + sh.du_px).astype(np.float32), (v + sh.dv_px).astype(np.float32)

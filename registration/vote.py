@@ -127,12 +127,18 @@ class PixelRays:
         return d / np.linalg.norm(d, axis=1, keepdims=True)
 
 
-def cast_pixels(surface: SurfaceMap, T_world_cam: np.ndarray, dirs_cam: np.ndarray, cfg: VoteConfig):
+def cast_pixels(
+    surface: SurfaceMap,
+    T_world_cam: np.ndarray,
+    dirs_cam: np.ndarray,
+    cfg: VoteConfig,
+    hit: dict | None = None,
+):
     """(vertex id or -1, range m, weight) of rays through pixels; grazing or far hits count as
-    misses; the weight is cos(incidence)^`cfg.incidence_weight_exp` (module docstring)."""
-    R, o = T_world_cam[:3, :3], T_world_cam[:3, 3]
-    d = dirs_cam @ R.T
-    hit = surface.cast(np.broadcast_to(o, d.shape), d)
+    misses; the weight is cos(incidence)^`cfg.incidence_weight_exp` (module docstring).
+    `hit`: these rays' `SurfaceMap.cast_from` result, where the caller has cast them already."""
+    if hit is None:
+        hit = surface.cast_from(T_world_cam, dirs_cam)
     ok = (
         (hit["vertex"] >= 0)
         & (hit["cos_incidence"] >= np.cos(cfg.max_incidence_rad))

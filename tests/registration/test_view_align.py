@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import cv2
 import numpy as np
 import pytest
@@ -11,7 +13,7 @@ from registration.config import ViewAlignConfig, VoteConfig
 from registration.evidence import ImageEvidence
 from registration.fusion import SurfaceMap
 from registration.regions import Region, cluster_cells
-from registration.view_align import RegionAligner, render_gray
+from registration.view_align import RegionAligner
 from registration.vote import MultiViewVoter, PixelRays
 
 SPALLING = CLASS_ID["spalling"]
@@ -50,7 +52,7 @@ def _views(surface: SurfaceMap, cam: CameraCalibration, errors_m: list[tuple[flo
     out = []
     for k, (ex, ey) in enumerate(errors_m):
         true = _above(*(CAVITY_M + np.array([0.01 * (k - 1), -0.01 * k])))  # views 1 cm apart
-        grey = np.nan_to_num(render_gray(surface, true, dirs), nan=0.55).reshape(H, W)
+        grey = np.nan_to_num(surface.cast_from(true, dirs, grey=True)["grey"], nan=0.55).reshape(H, W)
         image = np.clip(grey * 255.0, 0, 255).astype(np.uint8)
         probs = np.zeros((H, W, len(DEFECT_CLASSES)), np.float32)
         probs[..., SPALLING] = 1.0
@@ -117,3 +119,42 @@ def test_a_view_of_plain_texture_gives_no_alignment_and_the_region_stays():
     )
     region, shifts = aligner.refine(Region(SPALLING, cells, fine=True))
     assert shifts == [] and np.array_equal(region.cells, cells)
+
+
+@pytest.mark.parametrize("corner", [(0, 0), (30, 41), (W - 24, H - 24)])
+def test_a_patch_is_blurred_as_the_whole_image_would_be(corner: tuple[int, int]):
+    """The patch is blurred with only the image around it, at the image's edges too."""
+    surface = _textured_face(0)
+    cam = CameraCalibration(np.eye(4), (W, H), (240.0, 240.0, W / 2, H / 2))
+    cfg = ViewAlignConfig(blur_px=1.5)
+    aligner = RegionAligner(surface, cam, [], lambda i: None, VoteConfig(), cfg, 0.02)
+    image = np.random.default_rng(1).integers(0, 256, (H, W), dtype=np.uint8)
+    u0, v0 = corner
+    patch = SimpleNamespace(u0=u0, v0=v0, n=24)
+    whole = cv2.GaussianBlur(image.astype(np.float32) / 255.0, (0, 0), 1.5)
+    got = aligner._blurred_patch(image, patch)
+    assert got == pytest.approx(whole[v0 : v0 + 24, u0 : u0 + 24], abs=1e-6)
+
+
+def test_the_map_grey_level_is_interpolated_across_the_hit_triangle():
+    """`SurfaceMap.cast` with grey: the barycentric mix of the hit triangle's vertex colours."""
+    surface = _textured_face(0)
+    cam = CameraCalibration(np.eye(4), (W, H), (240.0, 240.0, W / 2, H / 2))
+    T = _above(0.3, 0.3)
+    dirs = PixelRays.of(cam, np.array([[10.0, 20.0], [60.5, 60.5], [100.0, 7.0]]))
+    hit = surface.cast_from(T, dirs, grey=True)
+    p_world = T[:3, 3] + hit["t_hit"][:, None] * (dirs @ T[:3, :3].T)
+    # on the unit-spaced grid, the grey level is bilinear within each half cell's triangle
+    cell = 0.01
+    ix, iy = p_world[:, 0] / cell, p_world[:, 1] / cell
+    i0, j0 = np.floor(ix).astype(int), np.floor(iy).astype(int)
+    fx, fy = ix - i0, iy - j0
+    g = surface.colors[:, 0].reshape(61, 61)
+    g00, g10, g01, g11 = g[j0, i0], g[j0, i0 + 1], g[j0 + 1, i0], g[j0 + 1, i0 + 1]
+    below = fx + fy <= 1.0  # triangle (k, k+1, k+n) of the cell, else (k+1, k+n+1, k+n)
+    lower = g00 + fx * (g10 - g00) + fy * (g01 - g00)
+    upper = g11 + (1 - fx) * (g01 - g11) + (1 - fy) * (g10 - g11)
+    want = np.where(below, lower, upper)
+    assert hit["grey"] == pytest.approx(want, abs=1e-5)
+    miss = surface.cast_from(_above(5.0, 5.0), dirs, grey=True)
+    assert np.isnan(miss["grey"]).all() and (miss["vertex"] == -1).all()
