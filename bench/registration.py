@@ -66,6 +66,8 @@ _spec.loader.exec_module(_scans)
 # cores only, not grown over their openings (`MeasureConfig.spall_seg_openings` False; the
 # previous default), "relief-as-flown": each spall's views voted as their poses have them, not
 # aligned to the map first (`ViewAlignConfig.enabled` False; the previous default),
+# "relief-rim-max": a spall's max depth taken over its whole extent, its rim too
+# (`ReliefConfig.max_depth_inset_m` 0; the previous default),
 # "relief-range-weighted": the cavity vote weighing a view by range^-2 (`VoteConfig.cavity_range_exp`;
 # off by default), "relief-any-facing": defects kept
 # whichever way their surface faces (`StructureMaskConfig.max_normal_angle_deg` None; the
@@ -96,6 +98,7 @@ CONFIGS = (
     "relief-hysteresis",
     "relief-dark",
     "relief-as-flown",
+    "relief-rim-max",
     "relief-range-weighted",
     "relief-any-facing",
     "relief-unsplit",
@@ -138,6 +141,7 @@ VARIANTS: dict[str, dict[str, object]] = {
     "relief-hysteresis": {"measure.spall_seg_k_sigma_low": 2.0},
     "relief-dark": {"measure.spall_seg_openings": False},
     "relief-as-flown": {"view_align.enabled": False},
+    "relief-rim-max": {"relief.max_depth_inset_m": 0.0},
     "relief-range-weighted": {"vote.cavity_range_exp": 2.0},
     "relief-any-facing": {"structure.max_normal_angle_deg": None},
     "relief-unsplit": {"regions.crack_split_gap_m": None},

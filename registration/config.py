@@ -243,6 +243,11 @@ class ReliefConfig(_Model):
     hole_fill_px: int = Field(2, ge=0)
     close_px: int = Field(1, ge=0)  # morphological closing of the extent
     max_depth_percentile: float = Field(99.0, gt=0.0, le=100.0)
+    # ... of the extent's cells at least this far inside its outline (the whole extent where under
+    # 10 cells are): the depth near the rim blends in what lies beside it (the sweep's 18 mm
+    # correlation patch, smoothing), and a deeper feature there was read as the spall's max depth
+    # (0: the whole extent)
+    max_depth_inset_m: float = Field(0.008, ge=0.0)
     # a cavity segmented in the images keeps its cells as its area; its volume also takes the
     # depression within this distance of them (the layers' blur spreads the depth past the outline)
     volume_margin_m: float = Field(0.01, ge=0.0)

@@ -344,7 +344,9 @@ class ReliefAccumulator:
         big = max(cnts, key=cv2.contourArea).reshape(-1, 2)
         return ReliefMeasurement(
             area_m2=area,
-            max_depth_m=float(np.percentile(d[extent], c.max_depth_percentile)),
+            max_depth_m=float(
+                np.percentile(d[_inside(extent, c.max_depth_inset_m / c.raster_m)], c.max_depth_percentile)
+            ),
             mean_depth_m=vol / max(area, 1e-12),
             volume_m3=vol,
             views=self.views,
@@ -355,6 +357,16 @@ class ReliefAccumulator:
             extent=extent,
             volume_extent=volume_extent,
         )
+
+
+def _inside(mask: np.ndarray, inset_px: float, min_cells: int = 10) -> np.ndarray:
+    """The cells of `mask` farther than `inset_px` from its outline; `mask` where under `min_cells`
+    are (a small extent)."""
+    if inset_px <= 0:
+        return mask
+    dist = cv2.distanceTransform(np.pad(mask, 1).astype(np.uint8), cv2.DIST_L2, 5)[1:-1, 1:-1]
+    inner = dist > inset_px
+    return inner if inner.sum() >= min_cells else mask
 
 
 def _fill_holes(h: np.ndarray, seen: np.ndarray, px: int) -> np.ndarray:

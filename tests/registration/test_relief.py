@@ -162,3 +162,30 @@ def test_a_segmented_cavitys_depth_is_measured_on_the_smoothed_raster():
     assert m.max_depth_m == pytest.approx(DEPTH_M, rel=0.15), m.max_depth_m
     w = acc.measure_within(m.extent, False, m.volume_extent)
     assert m.max_depth_m == pytest.approx(w.max_depth_m) and m.volume_m3 == pytest.approx(w.volume_m3)
+
+
+@pytest.mark.parametrize("inset_m", [0.0, 0.008])
+def test_a_deeper_pit_beside_the_cavity_does_not_set_its_max_depth(inset_m):
+    """Layers blur a deeper pit just outside a shallow cavity's outline into its rim cells (as the
+    sweep's correlation patch does): the max depth is read inside the rim, out of the blur's reach."""
+    plane = plane_of(np.array([0.0, 0.0, 1.0]), np.zeros(3))
+    cfg = ReliefConfig(max_depth_inset_m=inset_m, segment_grow_fraction=0.0, volume_margin_m=0.0)
+    g = np.arange(-0.06, 0.061, 0.01)
+    cells = np.array([(x, y) for x in g for y in g if np.hypot(x, y) < RADIUS_M - 0.005])
+    acc = ReliefAccumulator(plane, cells, 0.01, cfg)
+    shallow_m, pit_m, pit_at = 0.008, 0.03, np.array([RADIUS_M + 0.004, 0.0])
+    uv = acc.raster_uv()
+    depth = np.where(np.linalg.norm(uv, axis=-1) < RADIUS_M, shallow_m, 0.0)
+    depth = np.where(np.linalg.norm(uv - pit_at, axis=-1) < 0.01, pit_m, depth).astype(np.float32)
+    box_px = round(0.018 / cfg.raster_m)  # the sweep's correlation patch (18 mm) blurs the layers
+    depth = cv2.blur(depth, (box_px, box_px))
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        h = -depth + rng.normal(0.0, 0.0005, depth.shape)
+        assert acc.add_view(np.column_stack([uv.reshape(-1, 2), h.ravel()]))
+    m = acc.measure(segment_iou=1.0)  # the cells are the extent
+    assert m is not None and not m.extent_from_depth
+    if inset_m == 0.0:  # the rim reads the pit's blur
+        assert m.max_depth_m > 1.3 * shallow_m, m.max_depth_m
+    else:
+        assert m.max_depth_m == pytest.approx(shallow_m, rel=0.1), m.max_depth_m
