@@ -30,7 +30,7 @@ from registration.config import ViewAlignConfig, VoteConfig
 from registration.evidence import ImageEvidence
 from registration.fusion import SurfaceMap
 from registration.regions import Region, _with_opening_cells, cluster_cells
-from registration.vote import PixelRays, ViewRecord, _per_cell, cast_pixels
+from registration.vote import PixelRays, ViewRecord, cavity_per_cell, vote_hits
 
 log = logging.getLogger(__name__)
 
@@ -190,10 +190,10 @@ class RegionAligner:
     def _vote(
         self, rec, ev, patch: _Patch, sh: PatchShift, hit: dict, near, core_sum, open_sum, weight, seen
     ) -> None:
-        """Add one aligned view's cavity and opening masks to the region's vote (one ray a pixel;
-        `hit`: the patch rays' cast)."""
+        """Add one aligned view's cavity and opening masks to the region's vote as the voter adds
+        a view's (`vote.cavity_per_cell`; one ray a pixel; `hit`: the patch rays' cast)."""
         u, v = patch.u, patch.v
-        vid, _, w = cast_pixels(self.surface, rec.T_world_cam, patch.dirs, self.vote_cfg, hit)
+        vid, rng, w = vote_hits(hit, self.vote_cfg)
         # the image shows what the map renders at pixel x at x + shift: read the masks there,
         # interpolated (a shift rounded to whole pixels would smear the views by up to half a pixel)
         us, vs = (u + sh.du_px).astype(np.float32), (v + sh.dv_px).astype(np.float32)
@@ -202,16 +202,19 @@ class RegionAligner:
             ok &= _sample(ev.spall_searched, us, vs) >= 0.5
         if not ok.any():
             return
-        opening_mask = ev.spall_opening_mask if ev.spall_opening_mask is not None else ev.spall_mask
-        cells, _, w_cell, on_core, on_opening = _per_cell(
+        at_shift = lambda m: None if m is None else _sample(m, us, vs)[ok]  # noqa: E731
+        cells, w_cell, on_core, on_opening = cavity_per_cell(
             vid[ok],
             w[ok],
-            _sample(ev.spall_mask, us, vs)[ok],
-            _sample(opening_mask, us, vs)[ok],
-            n_cells=len(core_sum),
+            rng[ok],
+            at_shift(ev.spall_mask),
+            at_shift(ev.spall_opening_mask),
+            self.vote_cfg,
+            len(core_sum),
         )
         core_sum[cells] += w_cell * on_core
-        open_sum[cells] += w_cell * on_opening
+        if on_opening is not None:
+            open_sum[cells] += w_cell * on_opening
         weight[cells] += w_cell
         seen[cells] += 1
 

@@ -127,18 +127,14 @@ class PixelRays:
         return d / np.linalg.norm(d, axis=1, keepdims=True)
 
 
-def cast_pixels(
-    surface: SurfaceMap,
-    T_world_cam: np.ndarray,
-    dirs_cam: np.ndarray,
-    cfg: VoteConfig,
-    hit: dict | None = None,
-):
-    """(vertex id or -1, range m, weight) of rays through pixels; grazing or far hits count as
-    misses; the weight is cos(incidence)^`cfg.incidence_weight_exp` (module docstring).
-    `hit`: these rays' `SurfaceMap.cast_from` result, where the caller has cast them already."""
-    if hit is None:
-        hit = surface.cast_from(T_world_cam, dirs_cam)
+def cast_pixels(surface: SurfaceMap, T_world_cam: np.ndarray, dirs_cam: np.ndarray, cfg: VoteConfig):
+    """(vertex id or -1, range m, weight) of rays through pixels (`vote_hits` of their cast)."""
+    return vote_hits(surface.cast_from(T_world_cam, dirs_cam), cfg)
+
+
+def vote_hits(hit: dict[str, np.ndarray], cfg: VoteConfig):
+    """(vertex id or -1, range m, weight) of cast rays (`SurfaceMap.cast`): grazing or far hits
+    count as misses; the weight is cos(incidence)^`cfg.incidence_weight_exp` (module docstring)."""
     ok = (
         (hit["vertex"] >= 0)
         & (hit["cos_incidence"] >= np.cos(cfg.max_incidence_rad))
@@ -156,6 +152,25 @@ def _per_cell(vid: np.ndarray, *values: np.ndarray, n_cells: int):
     cells = np.nonzero(cnt)[0]
     means = [np.bincount(vid, weights=x, minlength=n_cells)[cells] / cnt[cells] for x in values]
     return cells, cnt[cells], *means
+
+
+def cavity_per_cell(
+    vid: np.ndarray,
+    w_ray: np.ndarray,
+    range_m: np.ndarray,
+    core: np.ndarray,
+    opening: np.ndarray | None,
+    cfg: VoteConfig,
+    n_cells: int,
+):
+    """One view's cavity vote per cell: (cells, weight, share of the rays on a cavity, share on
+    its opening or None) of rays with vertex ids `vid` (all >= 0), each ray weighing `w_ray` times
+    range^-`cfg.cavity_range_exp` (module docstring); `core`, `opening`: each ray's value of the
+    view's cavity and opening masks (None: no openings looked for)."""
+    w = w_ray * range_m**-cfg.cavity_range_exp
+    masks = (core,) if opening is None else (core, opening)
+    cells, _, w_cell, on, *on_opening = _per_cell(vid, w, *masks, n_cells=n_cells)
+    return cells, w_cell, on, (on_opening[0] if on_opening else None)
 
 
 class MultiViewVoter:
@@ -215,18 +230,21 @@ class MultiViewVoter:
         if ev.spall_mask is not None:  # on the ray grid, whose rays were cast above
             use = hit if ev.spall_searched is None else hit & ev.spall_searched[self.rays.v, self.rays.u]
             if use.any():
-                masks = [
-                    m[self.rays.v, self.rays.u][use]
-                    for m in (ev.spall_mask, ev.spall_opening_mask)
-                    if m is not None
-                ]
-                w_cavity = w_ray[use] * rng[use] ** -self.cfg.cavity_range_exp
-                looked, _, w, on, *opening = _per_cell(vid[use], w_cavity, *masks, n_cells=n_cells)
+                on_grid = lambda m: None if m is None else m[self.rays.v, self.rays.u][use]  # noqa: E731
+                looked, w, on, opening = cavity_per_cell(
+                    vid[use],
+                    w_ray[use],
+                    rng[use],
+                    on_grid(ev.spall_mask),
+                    on_grid(ev.spall_opening_mask),
+                    self.cfg,
+                    n_cells,
+                )
                 votes.spall_sum[looked] += w * on
                 votes.spall_weight[looked] += w
                 votes.spall_seen[looked] += 1
-                if opening:
-                    votes.spall_opening_sum[looked] += w * opening[0]
+                if opening is not None:
+                    votes.spall_opening_sum[looked] += w * opening
         if ev.crack_mask.any():
             yy, xx = np.nonzero(ev.crack_mask)
             d = PixelRays.of(self.cam, np.stack([xx, yy], axis=1).astype(np.float64))
