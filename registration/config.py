@@ -75,6 +75,9 @@ class ViewAlignConfig(_Model):
     min_views: int = Field(3, ge=1)  # fewer aligned views: the region stays as voted
 
 
+DEFAULT_MERGE_GAP_M = 0.02  # RegionConfig.merge_gap for a class not in merge_gap_m
+
+
 class RegionConfig(_Model):
     """Grouping decided cells into defect regions (connected over mesh edges, then merged)."""
 
@@ -95,6 +98,10 @@ class RegionConfig(_Model):
     # per group): the classifier's windows join cracks 10-40 cm apart into one group, while one
     # crack's pixels break by 3-5 cm where it narrows
     crack_split_gap_m: float | None = Field(0.08, gt=0.0)
+
+    def merge_gap(self, name: str) -> float:
+        """The class's merge gap (m): cells this close join one group; 2 cm for a class not listed."""
+        return self.merge_gap_m.get(name, DEFAULT_MERGE_GAP_M)
 
 
 class CrackWidthConfig(_Model):
@@ -161,7 +168,7 @@ class MeasureConfig(_Model):
     # openings: each cavity found is grown by GrabCut over the rest of its opening (its sunlit
     # wall, its lighter rim; evidence.cavity_openings); a spall region that stands on its dark
     # cells then takes those cells too, no farther out than 0.6 of its radius
-    # (regions._with_opening_cells). Off: the dark cores only (README)
+    # (regions.with_opening_cells). Off: the dark cores only (README)
     spall_seg_openings: bool = True
     spall_seg_min_size_windows: float = Field(0.16, ge=0.0)  # 4 cm at 0.25 m windows; tie holes 2.5 cm
 

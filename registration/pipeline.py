@@ -338,7 +338,7 @@ def _aligned(regions, surface: SurfaceMap, frames: FrameSource, voter: MultiView
         view_evidence,
         cfg.vote,
         cfg.view_align,
-        cfg.regions.merge_gap_m.get("spalling", 0.02),
+        cfg.regions.merge_gap("spalling"),
     )
     out = []
     for r in regions:

@@ -54,7 +54,7 @@ def group_regions(
     classes in `cfg.fine_needs_votes` a group of fine pixels only, which the vote did not decide,
     is dropped; for those in `cfg.require_fine` a group without fine pixels is; for those in
     `cfg.cut_needs_mean_vote` a cut part whose cells are not voted the class on average is. A
-    spall part that stands then takes the cells of the rest of its opening (`_with_opening_cells`)."""
+    spall part that stands then takes the cells of the rest of its opening (`with_opening_cells`)."""
     decided = votes.decide(vote_cfg)
     probs = votes.mean()
     area = surface.vertex_area_m2
@@ -72,7 +72,7 @@ def group_regions(
     for cls in (SPALLING, CRACK):
         name = DEFECT_CLASSES[cls]
         ids = np.nonzero(fine[cls] | (decided == cls))[0]
-        labels = cluster_cells(surface.vertices_world[ids], cfg.merge_gap_m.get(name, 0.02))
+        labels = cluster_cells(surface.vertices_world[ids], cfg.merge_gap(name))
         for k in range(labels.max() + 1 if len(labels) else 0):
             cells = ids[labels == k]
             if name in cfg.fine_needs_votes and not (decided[cells] == cls).any():
@@ -88,14 +88,14 @@ def group_regions(
                 ):
                     continue  # the pixels lie where the views mostly voted another class
                 if cut and cls == SPALLING and opening.any():
-                    part = _with_opening_cells(surface, part, opening, cfg.merge_gap_m.get(name, 0.02))
+                    part = with_opening_cells(surface, part, opening, cfg.merge_gap(name))
                 small = area[part].sum() < cfg.min_area_m2.get(name, 0.0)
                 if len(part) >= cfg.min_cells.get(name, 1) and not small:
                     out.append(Region(cls, part, cut))
     return out
 
 
-def _with_opening_cells(
+def with_opening_cells(
     surface: SurfaceMap,
     part: np.ndarray,
     opening: np.ndarray,
@@ -129,7 +129,7 @@ def _cut_parts(
     cavity, the blob most views saw; a group's cracks, its pixels split by `cfg.crack_split_gap_m`."""
     cells = cells[fine[cells]]
     if cls == SPALLING:
-        parts = cluster_cells(surface.vertices_world[cells], cfg.merge_gap_m.get("spalling", 0.02))
+        parts = cluster_cells(surface.vertices_world[cells], cfg.merge_gap("spalling"))
         score = np.bincount(parts, weights=votes.spall_sum[cells])
         return [cells[parts == int(np.argmax(score))]]
     if cfg.crack_split_gap_m is None:

@@ -29,7 +29,7 @@ from flightlog import CameraCalibration
 from registration.config import ViewAlignConfig, VoteConfig
 from registration.evidence import ImageEvidence
 from registration.fusion import SurfaceMap
-from registration.regions import Region, _with_opening_cells, cluster_cells
+from registration.regions import Region, cluster_cells, with_opening_cells
 from registration.vote import PixelRays, ViewRecord, cavity_per_cell, vote_hits
 
 log = logging.getLogger(__name__)
@@ -184,7 +184,7 @@ class RegionAligner:
         part = ids[labels == int(np.argmax(score))]
         open_cells = enough & (opening >= self.vote_cfg.spall_min_fraction)
         if open_cells.any():
-            part = _with_opening_cells(s, part, open_cells, self.merge_gap_m)
+            part = with_opening_cells(s, part, open_cells, self.merge_gap_m)
         return Region(region.class_id, np.sort(part), region.fine), shifts
 
     def _vote(

@@ -12,7 +12,7 @@ from flightlog import CLASS_ID, DEFECT_CLASSES, CameraCalibration
 from registration.config import ViewAlignConfig, VoteConfig
 from registration.evidence import ImageEvidence
 from registration.fusion import SurfaceMap
-from registration.regions import Region, cluster_cells
+from registration.regions import Region, cluster_cells, with_opening_cells
 from registration.view_align import RegionAligner
 from registration.vote import MultiViewVoter, PixelRays
 
@@ -158,3 +158,62 @@ def test_the_map_grey_level_is_interpolated_across_the_hit_triangle():
     assert hit["grey"] == pytest.approx(want, abs=1e-5)
     miss = surface.cast_from(_above(5.0, 5.0), dirs, grey=True)
     assert np.isnan(miss["grey"]).all() and (miss["vertex"] == -1).all()
+
+
+def _voted_cavity(surface: SurfaceMap, core: np.ndarray, opening: np.ndarray) -> np.ndarray:
+    """The voted cavity as the aligner cuts it: the largest blob of cells voted a cavity, with the
+    rest of its opening."""
+    ids = np.nonzero(core)[0]
+    labels = cluster_cells(surface.vertices_world[ids], 0.02)
+    part = ids[labels == np.argmax(np.bincount(labels))]
+    return with_opening_cells(surface, part, opening, 0.02) if opening.any() else part
+
+
+@pytest.mark.parametrize("openings", [False, True])
+@pytest.mark.parametrize("range_exp", [0.0, 2.0])
+def test_the_aligned_vote_weighs_views_as_the_voter_does(range_exp: float, openings: bool):
+    """Views on their true poses: the re-vote of the aligned views gives the voter's cavity, with
+    the cavity range weight on or off, with openings or without. One near view sees the true
+    cavity; two far views see it 2 px wider, which only the range weight outvotes."""
+    surface = _textured_face(3)
+    cam = CameraCalibration(np.eye(4), (W, H), (240.0, 240.0, W / 2, H / 2))
+    u, v = np.meshgrid(np.arange(W), np.arange(H))
+    dirs = PixelRays.of(cam, np.stack([u.ravel(), v.ravel()], axis=1).astype(np.float64))
+    cfg = VoteConfig(pixel_step=1, cavity_range_exp=range_exp)
+    voter = MultiViewVoter(surface, cam, cfg)
+    views = []
+    for k, (dx, dy, range_m) in enumerate([(0.0, 0.0, 0.8), (0.01, -0.01, 2.0), (-0.01, 0.01, 2.0)]):
+        T = _above(CAVITY_M[0] + dx, CAVITY_M[1] + dy, range_m)
+        grey = np.nan_to_num(surface.cast_from(T, dirs, grey=True)["grey"], nan=0.55).reshape(H, W)
+        image = np.clip(grey * 255.0, 0, 255).astype(np.uint8)
+        probs = np.zeros((H, W, len(DEFECT_CLASSES)), np.float32)
+        probs[..., SPALLING] = 1.0
+        ev = ImageEvidence(probs, np.zeros((H, W), bool), np.zeros((0, 4), np.int64), np.zeros(0, np.int64))
+        core = (image < 0.35 * 255).astype(np.uint8)
+        if k:  # a far view reads the cavity 2 px (4 cm) wider
+            core = cv2.dilate(core, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5)))
+        ev.spall_mask = core.astype(bool)
+        if openings:
+            ev.spall_opening_mask = cv2.dilate(core, np.ones((3, 3), np.uint8)).astype(bool)
+        voter.add_view(k, k, T, ev)
+        views.append((image, ev))
+    votes = voter.votes
+    seen = votes.spall_seen >= cfg.min_views
+    want = _voted_cavity(
+        surface,
+        seen & (votes.spall_fraction() >= cfg.spall_min_fraction),
+        seen & (votes.spall_opening_fraction() >= cfg.spall_min_fraction),
+    )
+    aligner = RegionAligner(
+        surface, cam, voter.records, lambda i: views[i], cfg, ViewAlignConfig(min_views=3), merge_gap_m=0.02
+    )
+    region, shifts = aligner.refine(Region(SPALLING, want, fine=True))
+    assert len(shifts) == 3 and all(np.hypot(s.du_px, s.dv_px) < 0.3 for s in shifts)
+    _, want_area = _centre_and_area(surface, want)
+    _, got_area = _centre_and_area(surface, region.cells)
+    # (the views' sub-pixel shifts move the cells on the cavity's edge)
+    assert got_area == pytest.approx(want_area, rel=0.1)
+    assert len(np.setxor1d(region.cells, want)) <= 0.1 * len(want)
+    # the setting decides the cavity: the far views' wider one stands only without the range weight
+    disc_m2 = np.pi * CAVITY_R_M**2
+    assert want_area < 1.4 * disc_m2 if range_exp else want_area > 1.6 * disc_m2
