@@ -67,7 +67,10 @@ _spec.loader.exec_module(_scans)
 # previous default), "relief-as-flown": each spall's views voted as their poses have them, not
 # aligned to the map first (`ViewAlignConfig.enabled` False; the previous default),
 # "relief-rim-max": a spall's max depth taken over its whole extent, its rim too
-# (`ReliefConfig.max_depth_inset_m` 0; the previous default),
+# (`ReliefConfig.max_depth_inset_m` 0; the previous default), "relief-any-layers": inside the rim,
+# on cells however few layers saw them (`ReliefConfig.max_depth_min_layer_share` 0; the previous
+# default), "relief-stereo-edge": the stereo layers' extent edged at half the depression's depth
+# (`ReliefConfig.stereo_edge_fraction` 0.5; off by default),
 # "relief-range-weighted": the cavity vote weighing a view by range^-2 (`VoteConfig.cavity_range_exp`;
 # off by default), "relief-any-facing": defects kept
 # whichever way their surface faces (`StructureMaskConfig.max_normal_angle_deg` None; the
@@ -99,6 +102,8 @@ CONFIGS = (
     "relief-dark",
     "relief-as-flown",
     "relief-rim-max",
+    "relief-any-layers",
+    "relief-stereo-edge",
     "relief-range-weighted",
     "relief-any-facing",
     "relief-unsplit",
@@ -142,6 +147,8 @@ VARIANTS: dict[str, dict[str, object]] = {
     "relief-dark": {"measure.spall_seg_openings": False},
     "relief-as-flown": {"view_align.enabled": False},
     "relief-rim-max": {"relief.max_depth_inset_m": 0.0},
+    "relief-any-layers": {"relief.max_depth_min_layer_share": 0.0},
+    "relief-stereo-edge": {"relief.stereo_edge_fraction": 0.5},
     "relief-range-weighted": {"vote.cavity_range_exp": 2.0},
     "relief-any-facing": {"structure.max_normal_angle_deg": None},
     "relief-unsplit": {"regions.crack_split_gap_m": None},

@@ -236,6 +236,9 @@ class ReliefConfig(_Model):
     views: int = Field(16, ge=1)  # best views of each region used (most rays on it first)
     min_views: int = Field(3, ge=1)
     min_views_per_cell: int = Field(2, ge=1)
+    # the stereo layers' extent: where the depth reaches this share of the depression's (0: where
+    # it is deeper than `floor_m`), as the sweep's (`SweepConfig.edge_fraction`)
+    stereo_edge_fraction: float = Field(0.0, ge=0.0, lt=1.0)
     raster_m: float = Field(0.004, gt=0.0)
     ring_inner_m: float = Field(0.015, ge=0.0)  # the reference ring starts this far out ...
     ring_outer_m: float = Field(0.06, gt=0.0)  # ... and ends here
@@ -255,6 +258,11 @@ class ReliefConfig(_Model):
     # correlation patch, smoothing), and a deeper feature there was read as the spall's max depth
     # (0: the whole extent)
     max_depth_inset_m: float = Field(0.008, ge=0.0)
+    # ... and seen, with the cells their smoothing mixes in, by at least this share of the layers
+    # that the extent's median cell has (the cells inside the rim where under 10 are): a patch
+    # that one or two of a sweep's four pairs read, where the others found no match, read 75 mm
+    # deep in a 30 mm spall (0: any cell inside the rim)
+    max_depth_min_layer_share: float = Field(0.75, ge=0.0, le=1.0)
     # a cavity segmented in the images keeps its cells as its area; its volume also takes the
     # depression within this distance of them (the layers' blur spreads the depth past the outline)
     volume_margin_m: float = Field(0.01, ge=0.0)

@@ -344,9 +344,7 @@ class ReliefAccumulator:
         big = max(cnts, key=cv2.contourArea).reshape(-1, 2)
         return ReliefMeasurement(
             area_m2=area,
-            max_depth_m=float(
-                np.percentile(d[_inside(extent, c.max_depth_inset_m / c.raster_m)], c.max_depth_percentile)
-            ),
+            max_depth_m=float(np.percentile(d[self._max_depth_cells(extent, count)], c.max_depth_percentile)),
             mean_depth_m=vol / max(area, 1e-12),
             volume_m3=vol,
             views=self.views,
@@ -357,6 +355,22 @@ class ReliefAccumulator:
             extent=extent,
             volume_extent=volume_extent,
         )
+
+    def _max_depth_cells(self, extent: np.ndarray, count: np.ndarray, min_cells: int = 10) -> np.ndarray:
+        """The extent's cells its max depth is read on: inside its rim (`cfg.max_depth_inset_m`),
+        with every cell of their smoothing window seen by at least `cfg.max_depth_min_layer_share`
+        of the layers that the extent's median cell has (`count`: layers per cell); the cells
+        inside the rim where under `min_cells` are."""
+        c = self.cfg
+        inside = _inside(extent, c.max_depth_inset_m / c.raster_m, min_cells)
+        if c.max_depth_min_layer_share <= 0:
+            return inside
+        need = max(c.min_views_per_cell, int(np.ceil(c.max_depth_min_layer_share * np.median(count[extent]))))
+        well_seen = (count >= need).astype(np.uint8)
+        if c.smooth_px > 1:  # the smoothing carries a poorly seen cell's depth this far
+            well_seen = cv2.erode(well_seen, np.ones((c.smooth_px, c.smooth_px), np.uint8))
+        cells = inside & (well_seen > 0)
+        return cells if cells.sum() >= min_cells else inside
 
 
 def _inside(mask: np.ndarray, inset_px: float, min_cells: int = 10) -> np.ndarray:
@@ -420,7 +434,8 @@ def measure_reliefs(
     `segment_iou`)."""
     if segmented and segment_iou is None:
         raise ValueError("segmented regions need a segment_iou")
-    accs = {rid: ReliefAccumulator(plane, uv, cell_m, cfg) for rid, plane, uv, _ in regions}
+    edge = cfg.stereo_edge_fraction
+    accs = {rid: ReliefAccumulator(plane, uv, cell_m, cfg, edge) for rid, plane, uv, _ in regions}
     boxes = {rid: _world_box(a) for rid, a in accs.items()}
     users: dict[int, list[str]] = {}
     for rid, _, _, views in regions:

@@ -189,3 +189,31 @@ def test_a_deeper_pit_beside_the_cavity_does_not_set_its_max_depth(inset_m):
         assert m.max_depth_m > 1.3 * shallow_m, m.max_depth_m
     else:
         assert m.max_depth_m == pytest.approx(shallow_m, rel=0.1), m.max_depth_m
+
+
+@pytest.mark.parametrize("share", [0.0, 0.75])
+def test_a_patch_that_few_layers_saw_does_not_set_the_max_depth(share):
+    """Four layers see a 20 mm cavity; in a patch inside it two of them found nothing (as sweep
+    pairs without a match), and the two that did read it 60 mm deep: the max depth is read on the
+    cells that most layers saw, out of the smoothing's reach of the patch."""
+    plane = plane_of(np.array([0.0, 0.0, 1.0]), np.zeros(3))
+    cfg = ReliefConfig(max_depth_min_layer_share=share, segment_grow_fraction=0.0, volume_margin_m=0.0)
+    g = np.arange(-0.06, 0.061, 0.01)
+    cells = np.array([(x, y) for x in g for y in g if np.hypot(x, y) < RADIUS_M - 0.005])
+    acc = ReliefAccumulator(plane, cells, 0.01, cfg)
+    uv = acc.raster_uv()
+    patch = np.linalg.norm(uv - [0.02, 0.0], axis=-1) < 0.012
+    rng = np.random.default_rng(5)
+    for k in range(4):
+        depth = np.where(np.linalg.norm(uv, axis=-1) < RADIUS_M, DEPTH_M, 0.0)
+        if k < 2:
+            depth = np.where(patch, 0.06, depth)
+        h = -depth + rng.normal(0.0, 0.0005, depth.shape)
+        seen = ~patch if k >= 2 else np.ones(depth.shape, bool)
+        assert acc.add_view(np.column_stack([uv[seen], h[seen]]))
+    m = acc.measure(segment_iou=1.0)  # the cells are the extent
+    assert m is not None and not m.extent_from_depth
+    if share == 0.0:  # any cell: the patch's 60 mm
+        assert m.max_depth_m > 2.0 * DEPTH_M, m.max_depth_m
+    else:
+        assert m.max_depth_m == pytest.approx(DEPTH_M, rel=0.1), m.max_depth_m
