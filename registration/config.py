@@ -237,7 +237,9 @@ class ReliefConfig(_Model):
     min_views: int = Field(3, ge=1)
     min_views_per_cell: int = Field(2, ge=1)
     # the stereo layers' extent: where the depth reaches this share of the depression's (0: where
-    # it is deeper than `floor_m`), as the sweep's (`SweepConfig.edge_fraction`)
+    # it is deeper than `floor_m`), as the sweep's (`SweepConfig.edge_fraction`). Off: at 0.5 one
+    # flown 30 mm spall's area went from +46 to +6%, but five of the nine oracle-scan spalls came
+    # out 12-59% short (README)
     stereo_edge_fraction: float = Field(0.0, ge=0.0, lt=1.0)
     raster_m: float = Field(0.004, gt=0.0)
     ring_inner_m: float = Field(0.015, ge=0.0)  # the reference ring starts this far out ...
