@@ -70,7 +70,9 @@ _spec.loader.exec_module(_scans)
 # (`ReliefConfig.max_depth_inset_m` 0; the previous default), "relief-any-layers": inside the rim,
 # on cells however few layers saw them (`ReliefConfig.max_depth_min_layer_share` 0; the previous
 # default), "relief-stereo-edge": the stereo layers' extent edged at half the depression's depth
-# (`ReliefConfig.stereo_edge_fraction` 0.5; off by default),
+# (`ReliefConfig.stereo_edge_fraction` 0.5; off by default), "relief-stereo-extent": the stereo
+# layers' depression kept as a spall's extent however shallow stereo read it
+# (`SweepConfig.stereo_resolved_share` 0; the previous default),
 # "relief-range-weighted": the cavity vote weighing a view by range^-2 (`VoteConfig.cavity_range_exp`;
 # off by default), "relief-any-facing": defects kept
 # whichever way their surface faces (`StructureMaskConfig.max_normal_angle_deg` None; the
@@ -104,6 +106,7 @@ CONFIGS = (
     "relief-rim-max",
     "relief-any-layers",
     "relief-stereo-edge",
+    "relief-stereo-extent",
     "relief-range-weighted",
     "relief-any-facing",
     "relief-unsplit",
@@ -149,6 +152,7 @@ VARIANTS: dict[str, dict[str, object]] = {
     "relief-rim-max": {"relief.max_depth_inset_m": 0.0},
     "relief-any-layers": {"relief.max_depth_min_layer_share": 0.0},
     "relief-stereo-edge": {"relief.stereo_edge_fraction": 0.5},
+    "relief-stereo-extent": {"relief.sweep.stereo_resolved_share": 0.0},
     "relief-range-weighted": {"vote.cavity_range_exp": 2.0},
     "relief-any-facing": {"structure.max_normal_angle_deg": None},
     "relief-unsplit": {"regions.crack_split_gap_m": None},

@@ -217,6 +217,10 @@ class SweepConfig(_Model):
     agree_rel: float = Field(0.3, ge=0.0)
     agree_abs_m: float = Field(0.001, ge=0.0)
     agree_min_share: float = Field(0.5, ge=0.0, le=1.0)
+    # a depression the stereo layers outlined (not segmented cells) is stereo's only where stereo
+    # resolved it: where its max depth is under this share of the agreeing pairs' over the same
+    # extent, the sweep's own depression is the extent (0: stereo's always)
+    stereo_resolved_share: float = Field(0.7, ge=0.0, le=1.0)
 
 
 class ReliefConfig(_Model):

@@ -378,6 +378,9 @@ def sweep_reliefs(
             if agree is not None:
                 acc.keep_layers(agree)
                 m = acc.measure_within(given.extent, given.extent_from_depth, given.volume_extent)
+                shallow = given.max_depth_m < cfg.sweep.stereo_resolved_share * (m.max_depth_m if m else 0.0)
+                if given.extent_from_depth and shallow:  # stereo outlined only the deeper middle
+                    m = acc.measure() or m
             if m is not None:
                 m.grown_m2 = given.grown_m2
         else:

@@ -304,3 +304,34 @@ def test_smooth_shading_is_removed_at_the_same_size_on_the_plane_from_any_distan
         out = _highpass(CAM, SweepView(bump, view.T_world_cam), plane, 0.03).image
         widths.append(np.sum(out[H // 2] < 0))  # the blurred part subtracted around the spike
     assert widths[0] > 1.6 * widths[1]
+
+
+@pytest.mark.parametrize("stereo_depth_share", [0.4, 1.0])
+def test_a_depression_stereo_read_shallow_takes_the_sweeps_extent(texture, stereo_depth_share):
+    """Stereo outlined only the cavity's middle (half its radius), as where it reads the cavity
+    shallow: the sweep's own depression is the extent where stereo read under 0.7 of the pairs'
+    max depth; a depression stereo resolved keeps its outline."""
+    xs = np.arange(-0.3, 0.31, 0.1)
+    views = [_render(texture, np.array([x, 0.01 * k, STANDOFF_M])) for k, x in enumerate(xs)]
+    plane = plane_of(np.array([0.0, 0.0, 1.0]), np.zeros(3))
+    g = np.arange(-0.06, 0.061, 0.01)
+    cells = np.array([(x, y) for x in g for y in g if np.hypot(x, y) < RADIUS_M - 0.01])
+    region = [("s1", plane, cells, list(np.argsort(np.abs(xs))))]
+    middle = (
+        np.linalg.norm(ReliefAccumulator(plane, cells, 0.01, ReliefConfig()).raster_uv(), axis=-1)
+        < 0.5 * RADIUS_M
+    )
+    stereo = ReliefMeasurement(
+        0.0, stereo_depth_share * DEPTH_M, 0.0, 0.0, 0, np.zeros((0, 2)), np.zeros(2), 1.0, True, middle
+    )
+    middle_m2 = middle.sum() * ReliefConfig().raster_m ** 2
+
+    def area(share: float) -> float:
+        cfg = ReliefConfig(sweep=SweepConfig(stereo_resolved_share=share))
+        return sweep_reliefs(region, lambda i: views[i], CAM, cfg, 0.01, extents={"s1": stereo})["s1"].area_m2
+
+    assert area(0.0) == pytest.approx(middle_m2)  # stereo's outline, however shallow stereo read it
+    if stereo_depth_share < 0.7:
+        assert area(0.7) == pytest.approx(np.pi * RADIUS_M**2, rel=0.2)
+    else:
+        assert area(0.7) == pytest.approx(middle_m2)
