@@ -72,7 +72,11 @@ _spec.loader.exec_module(_scans)
 # default), "relief-stereo-edge": the stereo layers' extent edged at half the depression's depth
 # (`ReliefConfig.stereo_edge_fraction` 0.5; off by default), "relief-stereo-extent": the stereo
 # layers' depression kept as a spall's extent however shallow stereo read it
-# (`SweepConfig.stereo_resolved_share` 0; the previous default),
+# (`SweepConfig.stereo_resolved_share` 0; the previous default), "relief-depression-outline": a
+# segmented cavity outlined by the depression in depth where the two overlap by 0.7 IoU, not by
+# its segmented cells (`MeasureConfig.segment_iou` 0.7; the previous default), "relief-gt" and
+# "relief-gt-depression-outline": the same two with the simulator's exact depth
+# (`DepthConfig.source` groundtruth),
 # "relief-range-weighted": the cavity vote weighing a view by range^-2 (`VoteConfig.cavity_range_exp`;
 # off by default), "relief-any-facing": defects kept
 # whichever way their surface faces (`StructureMaskConfig.max_normal_angle_deg` None; the
@@ -107,6 +111,9 @@ CONFIGS = (
     "relief-any-layers",
     "relief-stereo-edge",
     "relief-stereo-extent",
+    "relief-depression-outline",
+    "relief-gt",
+    "relief-gt-depression-outline",
     "relief-range-weighted",
     "relief-any-facing",
     "relief-unsplit",
@@ -153,6 +160,9 @@ VARIANTS: dict[str, dict[str, object]] = {
     "relief-any-layers": {"relief.max_depth_min_layer_share": 0.0},
     "relief-stereo-edge": {"relief.stereo_edge_fraction": 0.5},
     "relief-stereo-extent": {"relief.sweep.stereo_resolved_share": 0.0},
+    "relief-depression-outline": {"measure.segment_iou": 0.7},
+    "relief-gt": {"depth.source": "groundtruth"},
+    "relief-gt-depression-outline": {"depth.source": "groundtruth", "measure.segment_iou": 0.7},
     "relief-range-weighted": {"vote.cavity_range_exp": 2.0},
     "relief-any-facing": {"structure.max_normal_angle_deg": None},
     "relief-unsplit": {"regions.crack_split_gap_m": None},

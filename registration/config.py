@@ -136,9 +136,11 @@ class MeasureConfig(_Model):
     # classifier's windows are coarser than the spall); 'votes' = the voted cells (fine evidence).
     spall_extent: Literal["votes", "depression"] = "depression"
     spall_floor_m: float = Field(0.003, ge=0.0)  # depth below the plane that counts as depressed
-    # a cavity segmented in the images takes the depression's outline (mesh or views) when the two
-    # overlap this much (intersection over union)
-    segment_iou: float = Field(0.7, ge=0.0, le=1.0)
+    # a cavity segmented in the images is outlined by its segmented cells; with a value, it takes the
+    # depression's outline (mesh or views) instead where the two overlap this much (intersection
+    # over union; 0.7 before). Stereo and the sweep blur that outline; exact depth
+    # (`DepthConfig.source` groundtruth) does not, and there 0.7 is as close (README)
+    segment_iou: float | None = Field(None, ge=0.0, le=1.0)
     spall_search_m: float = Field(0.06, ge=0.0)  # the depression is searched this far around the votes
     raster_m: float = Field(0.004, gt=0.0)  # outline and crack skeleton raster on the region's plane
     crack_spur_m: float = Field(0.025, ge=0.0)  # skeleton side branches shorter than this are spurs

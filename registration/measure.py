@@ -155,9 +155,10 @@ class RegionMeasurer:
             if self.cfg.spall_extent == "depression":
                 dep = self.depression(cells, plane)
                 ok = len(dep) >= max(6, len(cells) // 10)
-                if ok and region.fine:  # a segmented cavity: the depression only where the two agree
+                iou = self.cfg.segment_iou
+                if ok and region.fine:  # a segmented cavity: its cells, or the depression where the two agree
                     inter = len(np.intersect1d(dep, cells))
-                    ok = inter / max(len(np.union1d(dep, cells)), 1) >= self.cfg.segment_iou
+                    ok = iou is not None and inter / max(len(np.union1d(dep, cells)), 1) >= iou
                 if ok:
                     cells, source = dep, "depression"
         v = self.surface.vertices_world[cells]

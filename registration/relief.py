@@ -24,6 +24,8 @@ import numpy as np
 from registration.config import ReliefConfig
 from registration.raster import PlaneFrame
 
+MIN_DEPTH_CELLS = 10  # fewer cells than this inside a rim: the whole extent is read instead
+
 
 @dataclass
 class ReliefMeasurement:
@@ -201,27 +203,28 @@ class ReliefAccumulator:
         hit = hit[hit > 0]
         return np.isin(lab, hit) if len(hit) else None
 
-    def measure(self, segment_iou: float | None = None) -> ReliefMeasurement | None:
+    def measure(self, segmented: bool = False, segment_iou: float | None = None) -> ReliefMeasurement | None:
         """Extent, area, depth and volume of the depression; None if too few views or no depression.
         The ring is moved out of the depression found and the views levelled again (the voted cells
         can be smaller than the spall, and a ring inside it would lift the reference plane).
 
-        `segment_iou` (not None): the region's cells are a cavity segmented in the images. The
-        depression found in depth is kept when it agrees with them (intersection over union >=
-        `segment_iou`: a spall deep enough for stereo, outlined on the finer raster); otherwise the
-        cells are grown over the depression around them where it is deep enough
-        (`_grown_segment`), or else are the extent and only their depth is measured, as
-        `measure_within` does (`extent_from_depth` False; None if they lie above the ring's plane)."""
+        `segmented`: the region's cells are a cavity segmented in the images, and its extent: they
+        are grown over the depression around them where it is deep enough (`_grown_segment`, off
+        by default), or else only their depth is measured, as `measure_within` does
+        (`extent_from_depth` False; None if they lie above the ring's plane). The layers' outline
+        is blurred (correlation windows, smoothing) and the images' is not. `segment_iou` (not
+        None): the depression found in depth is the extent instead where it agrees with the cells
+        this much (intersection over union)."""
         c = self.cfg
         if self.views < c.min_views:
             return None
         h, count = self.height_m()
         got = self._depression(h, count)
-        if segment_iou is not None:
+        if segmented:
             if got is not None:
                 inter = float((got[0] & self.footprint).sum())
                 union = float((got[0] | self.footprint).sum())
-                if inter / max(union, 1.0) >= segment_iou:
+                if segment_iou is not None and inter / max(union, 1.0) >= segment_iou:
                     return self._figures(*got)
                 grown = self._grown_segment(got[1])
                 if grown is not None:
@@ -356,7 +359,9 @@ class ReliefAccumulator:
             volume_extent=volume_extent,
         )
 
-    def _max_depth_cells(self, extent: np.ndarray, count: np.ndarray, min_cells: int = 10) -> np.ndarray:
+    def _max_depth_cells(
+        self, extent: np.ndarray, count: np.ndarray, min_cells: int = MIN_DEPTH_CELLS
+    ) -> np.ndarray:
         """The extent's cells its max depth is read on: inside its rim (`cfg.max_depth_inset_m`),
         with every cell of their smoothing window seen by at least `cfg.max_depth_min_layer_share`
         of the layers that the extent's median cell has (`count`: layers per cell); the cells
@@ -373,7 +378,7 @@ class ReliefAccumulator:
         return cells if cells.sum() >= min_cells else inside
 
 
-def _inside(mask: np.ndarray, inset_px: float, min_cells: int = 10) -> np.ndarray:
+def _inside(mask: np.ndarray, inset_px: float, min_cells: int = MIN_DEPTH_CELLS) -> np.ndarray:
     """The cells of `mask` farther than `inset_px` from its outline; `mask` where under `min_cells`
     are (a small extent)."""
     if inset_px <= 0:
@@ -432,8 +437,6 @@ def measure_reliefs(
     view is computed once for all regions that use it. `on_view()` is called after each view.
     Regions in `segmented` are cavities segmented in the images (`ReliefAccumulator.measure`,
     `segment_iou`)."""
-    if segmented and segment_iou is None:
-        raise ValueError("segmented regions need a segment_iou")
     edge = cfg.stereo_edge_fraction
     accs = {rid: ReliefAccumulator(plane, uv, cell_m, cfg, edge) for rid, plane, uv, _ in regions}
     boxes = {rid: _world_box(a) for rid, a in accs.items()}
@@ -454,7 +457,7 @@ def measure_reliefs(
             on_view()
     out = {}
     for rid, acc in accs.items():
-        m = acc.measure(segment_iou if rid in segmented else None)
+        m = acc.measure(rid in segmented, segment_iou)
         if m is not None:
             out[rid] = m
     return out

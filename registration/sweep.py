@@ -349,8 +349,6 @@ def sweep_reliefs(
     enough of its pairs agree (`agreeing_layers`, with those pairs only; otherwise no measurement:
     the stereo one stands). The other
     regions take the sweep's own extent."""
-    if segmented and segment_iou is None:
-        raise ValueError("segmented regions need a segment_iou")
     out = {}
     layer_cfg = cfg.model_copy(update={"smooth_px": cfg.sweep.smooth_px})
     for rid, plane, uv, views in regions:
@@ -378,13 +376,14 @@ def sweep_reliefs(
             if agree is not None:
                 acc.keep_layers(agree)
                 m = acc.measure_within(given.extent, given.extent_from_depth, given.volume_extent)
-                shallow = given.max_depth_m < cfg.sweep.stereo_resolved_share * (m.max_depth_m if m else 0.0)
-                if given.extent_from_depth and shallow:  # stereo outlined only the deeper middle
+                share = cfg.sweep.stereo_resolved_share
+                if m is not None and given.extent_from_depth and given.max_depth_m < share * m.max_depth_m:
+                    # stereo read it shallow and outlined only its deeper middle
                     m = acc.measure() or m
             if m is not None:
                 m.grown_m2 = given.grown_m2
         else:
-            m = acc.measure(segment_iou if rid in segmented else None)
+            m = acc.measure(rid in segmented, segment_iou)
         if m is not None:
             m.depth_source = "sweep"
             out[rid] = m

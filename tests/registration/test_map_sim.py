@@ -66,6 +66,9 @@ def crack_log(tmp_path_factory):
 def _gt_config() -> RegistrationConfig:
     cfg = RegistrationConfig()
     cfg.depth.source = "groundtruth"
+    # exact depth does not blur the depression's outline (4 mm raster), the cells are 1 cm: on it
+    # the outline read seeds 0-3's spalls closer at the median, the cells at the worst (README)
+    cfg.measure.segment_iou = 0.7
     return cfg
 
 

@@ -34,8 +34,7 @@ def test_a_segmented_cavity_keeps_its_area_and_its_blurred_volume(margin_m):
     cfg = ReliefConfig(volume_margin_m=margin_m, segment_grow_fraction=0.0)  # the cells stay the extent
     acc = ReliefAccumulator(plane, cells, 0.01, cfg)
     _layers(acc, 5, np.random.default_rng(0))
-    # IoU 1.0: the blurred depression never matches the cells exactly, so the cells are the extent
-    m = acc.measure(segment_iou=1.0)
+    m = acc.measure(segmented=True)
     assert m is not None and not m.extent_from_depth
     footprint_m2 = acc.footprint.sum() * cfg.raster_m**2
     assert m.area_m2 == pytest.approx(footprint_m2)
@@ -67,7 +66,7 @@ def test_a_segmented_core_grows_to_the_cavitys_wall(grow_fraction):
     cfg = ReliefConfig(segment_grow_fraction=grow_fraction)
     acc = ReliefAccumulator(plane, _core_cells(0.7 * RADIUS_M), 0.01, cfg)
     _layers(acc, 5, np.random.default_rng(1))
-    m = acc.measure(segment_iou=0.7)
+    m = acc.measure(segmented=True)
     true_m2 = np.pi * RADIUS_M**2
     footprint_m2 = acc.footprint.sum() * cfg.raster_m**2
     assert footprint_m2 < 0.65 * true_m2
@@ -94,7 +93,7 @@ def test_a_core_grows_no_farther_than_the_cavity_is_deep():
     for _ in range(5):
         h = -depth + rng.normal(0.0, 0.0003, depth.shape)
         assert acc.add_view(np.column_stack([uv.reshape(-1, 2), h.reshape(-1)]))
-    m = acc.measure(segment_iou=0.7)
+    m = acc.measure(segmented=True)
     assert m.extent_from_depth and m.extent.sum() > acc.footprint.sum()
     core_m = np.percentile(depth[acc.footprint], 90)
     assert acc.dist_m[m.extent].max() <= core_m + 2 * cfg.raster_m
@@ -107,7 +106,7 @@ def test_a_core_grown_past_the_limit_keeps_its_cells():
     cfg = ReliefConfig(segment_grow_fraction=0.5)
     acc = ReliefAccumulator(plane, _core_cells(0.4 * RADIUS_M), 0.01, cfg)
     _layers(acc, 5, np.random.default_rng(4))
-    m = acc.measure(segment_iou=0.7)
+    m = acc.measure(segmented=True)
     assert not m.extent_from_depth
     assert m.area_m2 == pytest.approx(acc.footprint.sum() * cfg.raster_m**2)
 
@@ -122,7 +121,7 @@ def test_cells_on_a_flat_surface_do_not_grow():
     uv = acc.raster_uv().reshape(-1, 2)
     for _ in range(5):
         assert acc.add_view(np.column_stack([uv, rng.normal(0.0, 0.0005, len(uv))]))
-    m = acc.measure(segment_iou=0.7)
+    m = acc.measure(segmented=True)
     assert m is not None and not m.extent_from_depth
     assert m.area_m2 == pytest.approx(acc.footprint.sum() * cfg.raster_m**2)
     assert m.max_depth_m < 0.003
@@ -139,7 +138,7 @@ def test_cells_above_their_plane_measure_no_spall():
     raised = np.where(np.linalg.norm(uv, axis=-1) < RADIUS_M, 0.01, 0.0)
     for _ in range(5):
         assert acc.add_view(np.column_stack([uv, raised + rng.normal(0.0, 0.0005, len(uv))]))
-    assert acc.measure(segment_iou=0.7) is None
+    assert acc.measure(segmented=True) is None
     assert acc.measure_within(acc.footprint, False) is None
 
 
@@ -157,7 +156,7 @@ def test_a_segmented_cavitys_depth_is_measured_on_the_smoothed_raster():
     for _ in range(3):
         h = -depth + rng.normal(0.0, 0.003, depth.shape)
         assert acc.add_view(np.column_stack([uv.reshape(-1, 2), h.reshape(-1)]))
-    m = acc.measure(segment_iou=1.0)
+    m = acc.measure(segmented=True)
     assert m is not None and not m.extent_from_depth
     assert m.max_depth_m == pytest.approx(DEPTH_M, rel=0.15), m.max_depth_m
     w = acc.measure_within(m.extent, False, m.volume_extent)
@@ -183,7 +182,7 @@ def test_a_deeper_pit_beside_the_cavity_does_not_set_its_max_depth(inset_m):
     for _ in range(5):
         h = -depth + rng.normal(0.0, 0.0005, depth.shape)
         assert acc.add_view(np.column_stack([uv.reshape(-1, 2), h.ravel()]))
-    m = acc.measure(segment_iou=1.0)  # the cells are the extent
+    m = acc.measure(segmented=True)  # the cells are the extent
     assert m is not None and not m.extent_from_depth
     if inset_m == 0.0:  # the rim reads the pit's blur
         assert m.max_depth_m > 1.3 * shallow_m, m.max_depth_m
@@ -211,9 +210,36 @@ def test_a_patch_that_few_layers_saw_does_not_set_the_max_depth(share):
         h = -depth + rng.normal(0.0, 0.0005, depth.shape)
         seen = ~patch if k >= 2 else np.ones(depth.shape, bool)
         assert acc.add_view(np.column_stack([uv[seen], h[seen]]))
-    m = acc.measure(segment_iou=1.0)  # the cells are the extent
+    m = acc.measure(segmented=True)  # the cells are the extent
     assert m is not None and not m.extent_from_depth
     if share == 0.0:  # any cell: the patch's 60 mm
         assert m.max_depth_m > 2.0 * DEPTH_M, m.max_depth_m
     else:
         assert m.max_depth_m == pytest.approx(DEPTH_M, rel=0.1), m.max_depth_m
+
+
+@pytest.mark.parametrize("segment_iou", [None, 0.7])
+def test_a_segmented_cavity_is_outlined_by_its_cells_not_by_the_blurred_depression(segment_iou):
+    """The images outline a cavity sharply (here exactly, on 4 mm cells); the layers blur its wall
+    past the outline, so their depression at the 3 mm floor overlaps the cells well (IoU >= 0.7)
+    and is still larger than the cavity. The cells keep the area; with `segment_iou` 0.7 the
+    depression's outline is taken instead, as it was before."""
+    plane = plane_of(np.array([0.0, 0.0, 1.0]), np.zeros(3))
+    cfg = ReliefConfig(segment_grow_fraction=0.0)
+    cell_m = 0.004  # each cell's footprint reaches 0.6 of a cell past its centre
+    g = np.arange(-0.07, 0.0701, cell_m)
+    cells = np.array([(x, y) for x in g for y in g if np.hypot(x, y) < RADIUS_M - 0.6 * cell_m])
+    acc = ReliefAccumulator(plane, cells, cell_m, cfg)
+    _layers(acc, 5, np.random.default_rng(6))
+    m = acc.measure(segmented=True, segment_iou=segment_iou)
+    true_m2 = np.pi * RADIUS_M**2
+    h, count = acc.height_m()
+    depression = acc._depression(h, count)[0]
+    iou = (depression & acc.footprint).sum() / (depression | acc.footprint).sum()
+    assert iou >= 0.7, iou  # the two agree ...
+    assert depression.sum() * cfg.raster_m**2 > 1.12 * true_m2  # ... and the blur widens the depression
+    if segment_iou is None:
+        assert not m.extent_from_depth
+        assert m.area_m2 == pytest.approx(true_m2, rel=0.06), m.area_m2 / true_m2
+    else:
+        assert m.extent_from_depth and m.area_m2 > 1.1 * true_m2, m.area_m2 / true_m2
