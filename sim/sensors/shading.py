@@ -171,7 +171,13 @@ def _shade_pixels(
             continue
         t = np.float64(t_hit[i])
         f = tri_face[p]
-        cos = abs(tri_normal[p, 0] * dx + tri_normal[p, 1] * dy + tri_normal[p, 2] * dz)
+        # the texture's coordinates are the hit projected onto the face's plane (a tiling texture:
+        # the triangle's own), so the footprint stretches with the incidence on that plane; on a
+        # spall's steep wall the triangle's incidence would pick a level many texels too coarse
+        if wrap[f]:
+            cos = abs(tri_normal[p, 0] * dx + tri_normal[p, 1] * dy + tri_normal[p, 2] * dz)
+        else:
+            cos = abs(face_normal[f, 0] * dx + face_normal[f, 1] * dy + face_normal[f, 2] * dz)
         tu = u_cam[f] + t * (axis_u[f, 0] * dx + axis_u[f, 1] * dy + axis_u[f, 2] * dz)
         tv = v_cam[f] + t * (axis_v[f, 0] * dx + axis_v[f, 1] * dy + axis_v[f, 2] * dz)
         wu, wv = tu, tv

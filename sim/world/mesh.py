@@ -39,14 +39,41 @@ def _cells(lines_u: np.ndarray, lines_v: np.ndarray) -> np.ndarray:
 
 
 def spall_patch_grid(s: Spall) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The spall's displaced grid: lines us, vs over its padded bounding box and depth (len(vs), len(us))."""
+    """The spall's displaced grid: lines us, vs over its padded bounding box and depth (len(vs), len(us)).
+
+    The surface between a displaced vertex and an undisplaced neighbour is linear, so it leaves the
+    face up to one grid step outside the outline (half a step on average: 4-5% of a 10 cm spall's
+    area at 2 mm). The vertices within half a step inside the outline stay on the face, so that the
+    depression opens where the outline is (on average), as the texture and the labels do."""
     u0, v0, u1, v1 = s.bbox(pad_m=2 * s.mesh_step_m)
     us = np.linspace(u0, u1, max(3, int(np.ceil((u1 - u0) / s.mesh_step_m)) + 1))
     vs = np.linspace(v0, v1, max(3, int(np.ceil((v1 - v0) / s.mesh_step_m)) + 1))
     depth = s.depth_grid(us, vs)
+    depth[_within_of_outline(s, us, vs, depth > 0.0, 0.5 * s.mesh_step_m)] = 0.0
     depth[0, :] = depth[-1, :] = 0.0  # the rim of the patch stays on the surface
     depth[:, 0] = depth[:, -1] = 0.0
     return us, vs, depth
+
+
+def _within_of_outline(
+    s: Spall, us: np.ndarray, vs: np.ndarray, inside: np.ndarray, dist_m: float
+) -> np.ndarray:
+    """(len(vs), len(us)) bool: the grid vertices in `inside` closer than `dist_m` to the outline."""
+    out = np.zeros(inside.shape, dtype=bool)
+    iv, iu = np.nonzero(inside)
+    if len(iv) == 0:
+        return out
+    p = np.stack([us[iu], vs[iv]], axis=1)
+    a = s.outline_uv(512)
+    ab = np.roll(a, -1, axis=0) - a
+    near = np.empty(len(p), dtype=bool)
+    for k in range(0, len(p), 2048):  # (points, segments) at a time
+        q = p[k : k + 2048, None, :] - a[None]
+        t = np.clip((q * ab).sum(-1) / (ab * ab).sum(-1), 0.0, 1.0)
+        d = np.linalg.norm(q - t[..., None] * ab, axis=-1).min(axis=1)
+        near[k : k + 2048] = d < dist_m
+    out[iv[near], iu[near]] = True
+    return out
 
 
 def face_mesh(face: Face, spalls: list[Spall]) -> tuple[MeshPart, dict[str, tuple]]:

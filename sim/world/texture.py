@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from flightlog import CLASS_ID
 from sim.world.config import LightingConfig, TextureConfig
 from sim.world.defects import Crack, Distractor, Spall
 from sim.world.layout import Face
@@ -26,6 +27,7 @@ RADIANCE_MAX = 1.6  # radiance (albedo x irradiance, sun irradiance = 1) mapped 
 _RAD_CODES = (1 << 14) - 1
 RAD_PER_CODE = RADIANCE_MAX / _RAD_CODES
 LABEL_MASK = 3
+CRACK_LABEL, SPALL_LABEL = CLASS_ID["crack"], CLASS_ID["spalling"]  # label codes
 N_LEVELS = 7
 _ALIGN = 1 << (N_LEVELS - 1)
 TILE_TEXELS = 512  # side of the baking unit of unique faces (1 m at 2 mm texels)
@@ -335,11 +337,16 @@ class TextureAtlas:
         f = int(self.tile_face[tile])
         side = int(self.tile_texels[f])
         rad, lab = radiance, labels.astype(np.uint16)
+        spall = (lab == SPALL_LABEL).astype(np.float32)  # share of the level-0 texels under a texel
+        crack = lab == CRACK_LABEL
         for lvl in range(N_LEVELS):
             if lvl:
-                h, w = rad.shape[0] // 2, rad.shape[1] // 2
-                rad = rad[: 2 * h, : 2 * w].reshape(h, 2, w, 2).mean(axis=(1, 3))
-                lab = lab[: 2 * h, : 2 * w].reshape(h, 2, w, 2).max(axis=(1, 3))
+                rad = _blocks(rad).mean(axis=(1, 3))
+                spall = _blocks(spall).mean(axis=(1, 3))
+                crack = _blocks(crack).any(axis=(1, 3))
+                # a spall's area by the majority of its texels (the labels outline the opening, not a
+                # coarse texel's worth beyond it); a crack where any texel has one (a thin crack stays)
+                lab = np.where(spall >= 0.5, SPALL_LABEL, np.where(crack, CRACK_LABEL, 0)).astype(np.uint16)
             n = (side >> lvl) + 1
             code = (
                 np.clip(np.round(rad[:n, :n] / RAD_PER_CODE), 0, _RAD_CODES).astype(np.uint16) << 2
@@ -347,6 +354,12 @@ class TextureAtlas:
             b = int(self.base[tile, lvl])
             self.data[b : b + n * n] = code.ravel()
         self.baked[tile] = True
+
+
+def _blocks(a: np.ndarray) -> np.ndarray:
+    """(h, 2, w, 2) view of the 2 x 2 texel blocks of `a` (an odd last row or column dropped)."""
+    h, w = a.shape[0] // 2, a.shape[1] // 2
+    return a[: 2 * h, : 2 * w].reshape(h, 2, w, 2)
 
 
 @dataclass

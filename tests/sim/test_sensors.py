@@ -120,6 +120,22 @@ def test_spall_label_mask_lands_on_its_projected_outline(world, renderer):
         assert spall[inside > 1.5].all()  # every pixel more than ~1 px inside is labelled
 
 
+@pytest.mark.parametrize("standoff_m", [1.5, 3.0, 5.0])
+def test_spall_labels_cover_its_opening_at_any_distance(world, renderer, standoff_m):
+    """Farther away the labels come from coarser mip levels; a spall's label is the majority of the
+    texels there (not any of them), so its labelled area stays the opening's."""
+    _, d, _ = _spall_view(world, renderer, 0.1)
+    T = head_looking_at(np.asarray(d.centroid_world), np.asarray(d.normal_world), standoff_m)
+    labels = renderer.render(T)["cam0"].labels
+    px = _project(renderer, T, d.outline_world)
+    poly = np.zeros((labels.shape[0] * 16, labels.shape[1] * 16), np.uint8)  # the outline's area in px
+    cv2.fillPoly(poly, [np.round(px * 16 + 7.5).astype(np.int32).reshape(-1, 1, 2)], 1)
+    area_px = poly.sum() / 256.0
+    assert area_px > 40
+    near = cv2.dilate(cv2.resize(poly, labels.shape[::-1], interpolation=cv2.INTER_AREA), np.ones((7, 7)))
+    assert ((labels == 2) & (near > 0)).sum() / area_px == pytest.approx(1.0, abs=0.04)  # not other spalls
+
+
 def test_crack_labels_follow_the_crack_and_it_darkens_the_image(world, renderer):
     truth = world.defects_truth()
     crack = next(

@@ -185,6 +185,25 @@ def test_spalls_are_real_depressions_in_the_mesh(world):
     )
 
 
+def test_a_spall_depression_opens_on_its_outline(world):
+    """The mesh leaves the face where the truth's outline is: the area the surface lies below the face
+    (rays along the inward normal on a 0.5 mm grid) is the outline's, not a grid step's band more."""
+    from matplotlib.path import Path as MplPath
+
+    truth = {d.id: d for d in world.defects_truth().defects}
+    for s in [s for s in world.spalls if not s.rebar][:5]:
+        f, d = world.faces[s.face], truth[s.id]
+        u0, v0, u1, v1 = s.bbox(pad_m=0.01)
+        step = 0.0005
+        U, V = np.meshgrid(np.arange(u0, u1, step), np.arange(v0, v1, step))
+        origin = f.to_world(U.ravel(), V.ravel()) + 0.5 * f.normal
+        t, _ = world.cast(origin, np.broadcast_to(-f.normal, origin.shape).copy())
+        below = t - 0.5 > 1e-5
+        inside = MplPath(s.outline_uv(512)).contains_points(np.stack([U.ravel(), V.ravel()], 1))
+        assert below.sum() * step**2 == pytest.approx(d.area_m2, rel=0.02), s.id
+        assert (below & inside).sum() / inside.sum() > 0.97, s.id  # and it is the outline's area
+
+
 def test_sky_visibility_drops_under_the_deck(world):
     deck = world.element("deck")
     open_field = world.sky_visibility(np.array([0.0, 0.0, 2.0]))
