@@ -12,6 +12,7 @@ import contextlib
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from sim.world.noise import fbm
 
@@ -230,6 +231,24 @@ def spall_rebar(
         for off in np.arange(first, hi, spacing_m):
             bars.append((axis, float(off), float(depth_c), float(r)))
     return bars
+
+
+def polyline_distance(pts: np.ndarray, line: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Distance of points (N, 2) to a polyline (M, 2); also the nearest segment index and its parameter."""
+    tree = cKDTree(line)
+    _, k = tree.query(pts)
+    best_d = np.full(len(pts), np.inf)
+    best_seg = np.zeros(len(pts), dtype=np.int64)
+    best_t = np.zeros(len(pts))
+    for off in (-1, 0):
+        seg = np.clip(k + off, 0, len(line) - 2)
+        a, b = line[seg], line[seg + 1]
+        ab = b - a
+        t = np.clip(((pts - a) * ab).sum(1) / np.maximum((ab * ab).sum(1), 1e-18), 0.0, 1.0)
+        d = np.linalg.norm(pts - (a + t[:, None] * ab), axis=1)
+        better = d < best_d
+        best_d[better], best_seg[better], best_t[better] = d[better], seg[better], t[better]
+    return best_d, best_seg, best_t
 
 
 def polygon_area(poly: np.ndarray) -> float:

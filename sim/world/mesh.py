@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.world.defects import Spall
+from sim.world.defects import Spall, polyline_distance
 from sim.world.layout import Face
 
 
@@ -63,15 +63,9 @@ def _within_of_outline(
     iv, iu = np.nonzero(inside)
     if len(iv) == 0:
         return out
-    p = np.stack([us[iu], vs[iv]], axis=1)
-    a = s.outline_uv(512)
-    ab = np.roll(a, -1, axis=0) - a
-    near = np.empty(len(p), dtype=bool)
-    for k in range(0, len(p), 2048):  # (points, segments) at a time
-        q = p[k : k + 2048, None, :] - a[None]
-        t = np.clip((q * ab).sum(-1) / (ab * ab).sum(-1), 0.0, 1.0)
-        d = np.linalg.norm(q - t[..., None] * ab, axis=-1).min(axis=1)
-        near[k : k + 2048] = d < dist_m
+    outline = s.outline_uv(512)
+    d = polyline_distance(np.stack([us[iu], vs[iv]], axis=1), np.vstack([outline, outline[:1]]))[0]
+    near = d < dist_m
     out[iv[near], iu[near]] = True
     return out
 

@@ -15,11 +15,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from flightlog import CLASS_ID
 from sim.world.config import LightingConfig, TextureConfig
-from sim.world.defects import Crack, Distractor, Spall
+from sim.world.defects import Crack, Distractor, Spall, polyline_distance
 from sim.world.layout import Face
 from sim.world.noise import fbm, smoothstep, value_noise
 
@@ -140,29 +139,11 @@ def apply_distractors(
             pts = np.stack(np.meshgrid(su, sv), -1).reshape(-1, 2)
             dist = np.full(len(pts), np.inf)
             for stroke in d.strokes_uv_m:
-                dist = np.minimum(dist, _polyline_distance(pts, np.asarray(stroke))[0])
+                dist = np.minimum(dist, polyline_distance(pts, np.asarray(stroke))[0])
             cov = band_coverage(dist, d.stroke_width_m, look.texel_m).reshape(len(sv), len(su))
             paint = 0.8 if d.strength > 0 else 0.08
             block *= 1.0 - cov
             block += paint * cov
-
-
-def _polyline_distance(pts: np.ndarray, line: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Distance of points (N, 2) to a polyline (M, 2); also the nearest segment index and its parameter."""
-    tree = cKDTree(line)
-    _, k = tree.query(pts)
-    best_d = np.full(len(pts), np.inf)
-    best_seg = np.zeros(len(pts), dtype=np.int64)
-    best_t = np.zeros(len(pts))
-    for off in (-1, 0):
-        seg = np.clip(k + off, 0, len(line) - 2)
-        a, b = line[seg], line[seg + 1]
-        ab = b - a
-        t = np.clip(((pts - a) * ab).sum(1) / np.maximum((ab * ab).sum(1), 1e-18), 0.0, 1.0)
-        d = np.linalg.norm(pts - (a + t[:, None] * ab), axis=1)
-        better = d < best_d
-        best_d[better], best_seg[better], best_t[better] = d[better], seg[better], t[better]
-    return best_d, best_seg, best_t
 
 
 def crack_coverage(
@@ -201,7 +182,7 @@ def crack_coverage(
                 continue
             iy, ix = iy + ya, ix + xa
             pts = np.stack([us[ix], vs[iy]], 1)
-            d, seg, t = _polyline_distance(pts, br.uv_m)
+            d, seg, t = polyline_distance(pts, br.uv_m)
             w = br.width_m[seg] * (1 - t) + br.width_m[seg + 1] * t
             np.maximum.at(cov, (iy, ix), band_coverage(d, w, texel_m))
             np.maximum.at(halo, (iy, ix), band_coverage(d, w * halo_factor, texel_m))
