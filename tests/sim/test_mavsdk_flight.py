@@ -135,6 +135,10 @@ def _fly(url: str, sitl: Sitl) -> None:
         _wait(lambda: tel.flight_mode().name == "MISSION", 10, "mission mode")
         _wait(lambda: mission.mission_progress().current == len(items), 120, "mission progress to the end")
         _wait(mission.is_mission_finished, 10, "mission finished (MISSION_CURRENT: complete)")
+        # the getter above reads MAVSDK's state; the subscription's callbacks come on their own
+        # thread, and the last one may still be on its way
+        last = lambda: [(p.current, p.total) for p in progress.snapshot()][-1:]  # noqa: E731
+        _wait(lambda: last() == [(len(items), len(items))], 5, "the progress stream's last update")
         seen = [(p.current, p.total) for p in progress.snapshot()]
         assert [c for c, _ in seen] == sorted(c for c, _ in seen) and seen[-1] == (len(items), len(items))
 
