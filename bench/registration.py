@@ -11,7 +11,9 @@ VIO-like frame (seeded yaw and offset) so the world alignment is exercised. Each
 on the same logs: ground-truth depth (`gt`, the baseline of the same run), stereo with measurements
 from the fused mesh (`stereo`), and stereo with spall relief from plane sweeps of view pairs
 (`relief`, the default) or from each view's stereo depth (`relief-stereo`).
-Printed: recall, false regions and false geometric findings per 10 m^2, position error in the
+Printed: recall, false regions and false geometric findings per 10 m^2, found defects the flight's
+coverage cut (their errors are left out; `registration.evaluate`) and how many of them, and of the
+defects seen whole, the registration marked at the coverage edge, position error in the
 map-relative frame (SE(3) to the ground truth) and in the world frame (through the telemetry),
 area / max depth / volume errors (median of magnitudes, and signed median), crack length and width
 errors, map accuracy (RMS distance of the map, moved into the true frame, to the world's mesh), and
@@ -213,8 +215,9 @@ def vio_frame_log(log_dir: Path, seed: int) -> Path:
 def row(label: str, name: str, result, ev, world) -> dict:
     s = ev.summary
     t = result.times.per_frame()
-    width = [abs(m.width_error_m) for m in ev.matches if m.in_scope and m.width_error_m is not None]
-    shifts = [m.pose_shift_m for m in ev.matches if m.found and m.in_scope and m.pose_shift_m is not None]
+    whole = [m for m in ev.matches if m.in_scope and not m.cut_by_coverage]  # measured whole (evaluate)
+    width = [abs(m.width_error_m) for m in whole if m.width_error_m is not None]
+    shifts = [m.pose_shift_m for m in whole if m.found and m.pose_shift_m is not None]
     try:
         rms = map_rms_m(result, world, ev.T_true_world) if world is not None else None
     except Exception:  # a log whose world is not rebuildable
@@ -225,6 +228,11 @@ def row(label: str, name: str, result, ev, world) -> dict:
         "spall_recall": s["spalling"]["recall"],
         "crack_recall": s["crack"]["recall"],
         "false_per_10m2": s["false_per_10m2"],
+        # found defects the flight's coverage cut (their errors are left out), and how many of them
+        # the registration marked at the coverage edge
+        "cut": s["spalling"]["cut_by_coverage"] + s["crack"]["cut_by_coverage"],
+        "cut_flagged": s["spalling"]["cut_flagged"] + s["crack"]["cut_flagged"],
+        "whole_flagged": s["spalling"]["whole_flagged"] + s["crack"]["whole_flagged"],
         "steps_false_per_10m2": s["depth_steps"]["false_per_10m2"],
         "pos_map_max_m": max(
             [
@@ -273,6 +281,9 @@ COLUMNS = (
     ("crack_recall", "crack rec", 1, ".2f"),
     ("false_per_10m2", "false/10m²", 1, ".2f"),
     ("steps_false_per_10m2", "steps false/10m²", 1, ".1f"),
+    ("cut", "cut", 1, "d"),
+    ("cut_flagged", "cut flagged", 1, "d"),
+    ("whole_flagged", "whole flagged", 1, "d"),
     ("pos_map_max_m", "pos map cm", 100, ".1f"),
     ("pos_world_max_m", "pos world cm", 100, ".0f"),
     ("pose_shift_max_m", "traj shift cm", 100, ".1f"),

@@ -223,6 +223,11 @@ class SweepConfig(_Model):
     # resolved it: where its max depth is under this share of the agreeing pairs' over the same
     # extent, the sweep's own depression is the extent (0: stereo's always)
     stereo_resolved_share: float = Field(0.7, ge=0.0, le=1.0)
+    # a spall narrower than this many of the finest correlation patch (its widest inscribed disc)
+    # is marked `depth_resolved` False: the patch averages its floor with the face and its walls.
+    # Oracle scans of seeds 0-7 (README): the three in-scope spalls 33-42 mm wide read 36-39%
+    # shallow or 11% deep (volume -29..-81%, +22%); the others, 85 mm and wider, within 14%
+    min_resolved_patches: float = Field(4.0, ge=0.0)
 
 
 class ReliefConfig(_Model):
@@ -383,6 +388,19 @@ class StructureMaskConfig(_Model):
     max_normal_angle_deg: float | None = Field(40.0, gt=0.0, lt=90.0)
 
 
+class CoverageConfig(_Model):
+    """Defects the map's coverage cuts (registration/coverage.py): the share of a ring outside each
+    outline near cells classified in `min_views` views; under `min_share` the defect is at the
+    coverage edge (its area, volume and length are lower bounds)."""
+
+    enabled: bool = True
+    ring_m: float = Field(0.04, gt=0.0)  # the ring's distance outside the outline (4 voxels) ...
+    cover_m: float = Field(0.02, gt=0.0)  # ... and a ring point is mapped with a cell this near
+    step_m: float = Field(0.01, gt=0.0)  # spacing of the ring's points
+    min_views: int = Field(2, ge=1)  # views that classified a cell
+    min_share: float = Field(0.9, ge=0.0, le=1.0)
+
+
 class RegistrationConfig(_Model):
     depth: DepthConfig = Field(default_factory=DepthConfig)
     fusion: FusionConfig = Field(default_factory=FusionConfig)
@@ -395,6 +413,7 @@ class RegistrationConfig(_Model):
     georef: GeorefConfig = Field(default_factory=GeorefConfig)
     align: AlignConfig = Field(default_factory=AlignConfig)
     structure: StructureMaskConfig = Field(default_factory=StructureMaskConfig)
+    coverage: CoverageConfig = Field(default_factory=CoverageConfig)
     camera: str = "cam0"
     right_camera: str = "cam1"
     pose_tolerance_ns: int = Field(30_000_000, ge=0)  # frames this far outside the trajectory are skipped

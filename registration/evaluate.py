@@ -20,9 +20,21 @@ Matching rule:
   position error is reported), one placed farther is a false region and the defect a miss.
 - A region that matches no true defect (in scope or not) is a false region.
 - Errors are taken from the largest region matched to each found defect: position (spall centroid
-  distance; crack centroid to polyline), relative area, max depth, volume, crack length (signed
-  relative errors in `Match`; the summary gives the median of their magnitudes and, as `*_bias`,
-  their signed median).
+  distance; a crack's centroid to that of the part of its polylines within `near_m` of its cells),
+  relative area, max depth, volume, crack length (signed relative errors in `Match`; the summary
+  gives the median of their magnitudes and, as `*_bias`, their signed median). A curved crack's
+  own centroid lies off its line (one simulated crack's 9.5 cm): its distance to the line would
+  read a region placed right that far off.
+- A found defect is *cut by the coverage* when the map (cells classified in enough views, at any
+  GSD) has under `min_measured_share` of the face around its true outline (spall: the ring of
+  registration/coverage.py, 4 cm outside it) or of its length (crack): the flight mapped part of
+  it, and no registration of those images can give its whole area, volume, length or centroid.
+  (Not the share of its opening: on one flown demo 18% of a spall's opening had no map cell within
+  1.5 cm while the face around it was mapped, and its area read -2%.) It counts for recall; its
+  errors are kept in `Match` but left out of the summary's error figures, which are those of the
+  defects measured whole. `cut_flagged` says how many of them the registration marked
+  `at_coverage_edge` (registration/coverage.py), `whole_flagged` how many defects measured whole
+  it marked.
 
 Two frames (`Evaluation.summary["frames"]` says which is which):
 - *map* (map-relative accuracy, what the <= 5 cm target is about): the estimated trajectory is
@@ -51,7 +63,8 @@ from matplotlib.path import Path as MplPath
 from scipy.spatial import cKDTree
 
 from flightlog import CameraCalibration, DefectsTruth, DefectTruth, FlightLog, Trajectory
-from registration.config import RegionConfig
+from registration.config import CoverageConfig, RegionConfig
+from registration.coverage import surroundings_mapped
 from registration.pipeline import RegistrationResult
 from registration.raster import PlaneFrame
 from registration.vote import ViewRecord
@@ -71,6 +84,12 @@ class EvaluationConfig:
     max_gsd_factor: float | None = 1.5
     min_opening_seen: float = 0.5  # a spall whose opening is seen this much is in view
     opening_cover_m: float = 0.015  # a seen cell covers the opening this far around it (1.5 voxels)
+    # a found defect is measured whole when the map (classified cells, any GSD) has this share of
+    # the face around it (spall) or of its length (crack); the others are cut by the flight's
+    # coverage, and their position, area, depth, volume and length errors are reported apart
+    # (module docstring)
+    min_measured_share: float = 0.9
+    coverage: CoverageConfig = field(default_factory=CoverageConfig)  # the ring around a spall
 
 
 @dataclass
@@ -90,6 +109,9 @@ class Match:
     length_rel_error: float | None = None
     width_error_m: float | None = None
     pose_shift_m: float | None = None  # the trajectory's share of the position error (module docstring)
+    mapped_share: float | None = None  # share of the face around it (spall) or of its length (crack) mapped
+    cut_by_coverage: bool = False  # found, but under `min_measured_share` of it mapped
+    flagged_at_edge: bool | None = None  # the matched region's `at_coverage_edge`
 
 
 @dataclass
@@ -135,6 +157,30 @@ def _points(d: DefectTruth) -> np.ndarray:
     if d.kind == "crack" and d.polylines_world:
         return np.concatenate([np.asarray(p, float).reshape(-1, 3) for p in d.polylines_world])
     return np.asarray(d.centroid_world, float).reshape(1, 3)
+
+
+def crack_part_centroid(d: DefectTruth, cells_xyz: np.ndarray, near_m: float) -> np.ndarray | None:
+    """The centroid of the part of a true crack that a region covers (the polylines' length within
+    `near_m` of its cells, in the truth's frame), or None where no part is that near."""
+    mids, length = [], []
+    for p in d.polylines_world:
+        p = np.asarray(p, float).reshape(-1, 3)
+        mids.append(0.5 * (p[1:] + p[:-1]))
+        length.append(np.linalg.norm(np.diff(p, axis=0), axis=1))
+    if not mids:
+        return None
+    mids, length = np.concatenate(mids), np.concatenate(length)
+    near = cKDTree(np.asarray(cells_xyz, float).reshape(-1, 3)).query(mids)[0] <= near_m
+    if length[near].sum() <= 0:
+        return None
+    return (mids[near] * length[near, None]).sum(axis=0) / length[near].sum()
+
+
+def _crack_offset_m(d: DefectTruth, part: np.ndarray | None, centroid: np.ndarray) -> float:
+    c = np.asarray(centroid, float)
+    if part is None:
+        return float(cKDTree(_points(d)).query(c)[0])
+    return float(np.linalg.norm(c - part))
 
 
 def _tangents(d: DefectTruth) -> np.ndarray | None:
@@ -183,6 +229,26 @@ def opening_seen_fraction(
         return 0.0
     dist, _ = cKDTree(face.to_2d(near)).query(g)
     return float(np.mean(dist <= cfg.opening_cover_m))
+
+
+def mapped_share(d: DefectTruth, tree: cKDTree | None, cfg: EvaluationConfig) -> float:
+    """Share of the face around a true spall's outline (`coverage.surroundings_mapped`, map cells
+    within `view_tol_m` plus its depth of the face) or of a crack's length within `view_tol_m`
+    of the map cells in `tree`."""
+    if tree is None:
+        return 0.0
+    if d.kind == "crack":
+        total = sum(
+            float(np.linalg.norm(np.diff(np.asarray(p, float).reshape(-1, 3), axis=0), axis=1).sum())
+            for p in d.polylines_world
+        )
+        return seen_length_m(d, tree, cfg.view_tol_m) / total if total > 0 else 0.0
+    if len(d.outline_world) < 3:
+        return 0.0
+    # the map is moved into the true frame: a locally wrong trajectory can put the face a few cm
+    # off the true one, so the ring is sought along the face within the in-view rule's tolerance
+    tol = cfg.view_tol_m + (d.max_depth_m or 0.0)
+    return surroundings_mapped(d.outline_world, d.normal_world, d.centroid_world, tree, cfg.coverage, tol)
 
 
 def in_view(d: DefectTruth, seen_tree: cKDTree | None, cfg: EvaluationConfig) -> bool:
@@ -368,6 +434,9 @@ def evaluate(
         if m.found:
             reg = max(region_hits[d.id], key=lambda t: t[0])[1]
             m.region_id = reg.id
+            m.mapped_share = mapped_share(d, any_gsd_tree, cfg)
+            m.cut_by_coverage = m.mapped_share < cfg.min_measured_share
+            m.flagged_at_edge = bool(reg.at_coverage_edge)
             m.pose_shift_m = shift_of(d, reg) if shift_of is not None else None
             c_frame = _moved(M, reg.centroid_world)
             if d.kind == "spalling":
@@ -380,10 +449,13 @@ def evaluate(
                 m.mean_depth_rel_error = _rel(reg.mean_depth_m, d.mean_depth_m)
                 m.volume_rel_error = _rel(reg.volume_m3, d.volume_m3)
             else:
-                tree = cKDTree(_points(d))
-                m.position_error_m = float(tree.query(c_frame)[0])
+                # to the centroid of the part of the crack the region covers: a curved crack's
+                # centroid lies off its line (one simulated crack's 9.5 cm), and a region over part
+                # of a crack is that part; the nearest point of its line where no part is near
+                part = crack_part_centroid(d, verts[reg.cells], cfg.near_m)
+                m.position_error_m = _crack_offset_m(d, part, c_frame)
                 if absolute_ok:
-                    m.world_position_error_m = float(tree.query(reg.centroid_world)[0])
+                    m.world_position_error_m = _crack_offset_m(d, part, reg.centroid_world)
                 m.length_rel_error = _rel(reg.length_m, d.length_m)
                 if reg.mean_width_m is not None and d.mean_width_m is not None:
                     m.width_error_m = float(reg.mean_width_m - d.mean_width_m)
@@ -449,12 +521,19 @@ def summarize(ev: Evaluation) -> dict:
     }
     for kind in ("spalling", "crack"):
         scope = [m for m in ev.matches if m.kind == kind and m.in_scope]
-        found = [m for m in scope if m.found]
+        found_any = [m for m in scope if m.found]
+        found = [m for m in found_any if not m.cut_by_coverage]  # measured whole
+        cut = [m for m in found_any if m.cut_by_coverage]
         beyond = [m for m in ev.matches if m.kind == kind and m.in_view_any_gsd and not m.in_scope]
         k = {
             "in_scope": len(scope),
-            "found": len(found),
-            "recall": len(found) / len(scope) if scope else None,
+            "found": len(found_any),
+            "recall": len(found_any) / len(scope) if scope else None,
+            # found but cut by the flight's coverage: left out of the errors below, and how many of
+            # them the registration marked at the coverage edge (and how many whole ones it marked)
+            "cut_by_coverage": len(cut),
+            "cut_flagged": sum(bool(m.flagged_at_edge) for m in cut),
+            "whole_flagged": sum(bool(m.flagged_at_edge) for m in found),
             # in view only beyond the planned GSD (not in scope), and how many of them were found
             "beyond_planned_gsd": len(beyond),
             "beyond_planned_gsd_found": sum(m.found for m in beyond),

@@ -57,8 +57,16 @@ class DefectMeasurement:
     # extent's median raster cell, and the share of its cells seen by enough of them
     depth_layers: int | None = None
     depth_coverage: float | None = None
+    # False: the spall is narrower than the plane sweep resolves (SweepConfig.min_resolved_patches;
+    # its depth and volume likely read shallow); None: not measured by the sweep
+    depth_resolved: bool | None = None
     width_method: str | None = None  # crack: "profile" (sub-pixel) or "binary"
     geometric_edge_fraction: float | None = None  # share of the outline confirmed by depth edges
+    # share of a ring just outside the outline that the map has (registration/coverage.py);
+    # at the coverage edge (under CoverageConfig.min_share) the area, volume and length are lower
+    # bounds, the centroid the imaged part's
+    surroundings_mapped: float | None = None
+    at_coverage_edge: bool = False
     lat_deg: float | None = None
     lon_deg: float | None = None
     alt_m: float | None = None

@@ -10,10 +10,12 @@ from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from flightlog import FlightLog, Trajectory, read_tum
 from registration.align import WorldAlignment, estimate_alignment
 from registration.config import RegistrationConfig
+from registration.coverage import surroundings_mapped
 from registration.depth_steps import DepthStepCollector, DepthStepFinding, EdgeCells, edge_fraction, findings
 from registration.evidence import CrackSegmentation, DetectionEvidence, EvidenceSource, OracleEvidence
 from registration.frames import FrameSource, ViewPoints
@@ -22,7 +24,7 @@ from registration.georef import GeoAnchor, anchor_of
 from registration.measure import DefectMeasurement, RegionMeasurer, max_extent
 from registration.regions import group_regions
 from registration.relief import measure_reliefs, plane_of
-from registration.sweep import sweep_reliefs
+from registration.sweep import sweep_reliefs, sweep_resolves
 from registration.vote import CellVotes, MultiViewVoter, ViewRecord
 
 log = logging.getLogger(__name__)
@@ -157,6 +159,8 @@ def register(
         if cfg.relief.enabled:
             _relief(frames, surface, defects, cfg, times, bar)
     edge_cells, found_steps = _geometric(surface, defects, steps, cfg, times, voter.votes.views)
+    if cfg.coverage.enabled:
+        _mark_coverage_edge(defects, surface, voter.votes, cfg)
     if anchor is not None:
         for d in defects:
             d.lat_deg, d.lon_deg, d.alt_m = map(float, anchor.to_wgs84(d.centroid_world)[0])
@@ -270,6 +274,24 @@ def _faces_structure(d: DefectMeasurement, mask, cfg: RegistrationConfig) -> boo
         *d.normal_world,
     )
     return False
+
+
+def _mark_coverage_edge(
+    defects: list[DefectMeasurement], surface: SurfaceMap, votes: CellVotes, cfg: RegistrationConfig
+) -> None:
+    """Each defect's `surroundings_mapped` and `at_coverage_edge` (registration/coverage.py)."""
+    c = cfg.coverage
+    mapped = cKDTree(surface.vertices_world[votes.views >= c.min_views])
+    for d in defects:
+        share = surroundings_mapped(d.outline_world, d.normal_world, d.centroid_world, mapped, c)
+        d.surroundings_mapped, d.at_coverage_edge = share, share < c.min_share
+        if d.at_coverage_edge:
+            log.info(
+                "%s at the coverage edge (%.0f%% of its surroundings mapped): its area, volume and length"
+                " are lower bounds",
+                d.id,
+                100 * d.surroundings_mapped,
+            )
 
 
 def _measure(
@@ -417,6 +439,8 @@ def _relief(
         d.max_depth_m, d.volume_m3 = r.max_depth_m, r.volume_m3
         d.depth_source = "groundtruth" if cfg.depth.source == "groundtruth" else r.depth_source
         d.depth_layers, d.depth_coverage = r.cell_layers, r.coverage
+        if d.depth_source == "sweep":
+            d.depth_resolved = sweep_resolves(r.inscribed_m, cfg.relief.sweep)
         # a segmented cavity keeps its outline and area (the views give its depth and volume),
         # grown cells their area plus what was grown; any other extent is the relief's
         if r.extent_from_depth:

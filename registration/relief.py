@@ -48,6 +48,7 @@ class ReliefMeasurement:
     # the cells' plus this); None: not grown
     grown_m2: float | None = None
     cell_layers: int = 0  # layers (views or view pairs) behind the extent's median raster cell
+    inscribed_m: float = 0.0  # the extent's widest inscribed disc's diameter (m)
 
 
 class ReliefAccumulator:
@@ -355,6 +356,7 @@ class ReliefAccumulator:
             centroid_uv=centroid,
             coverage=float(np.mean(count[extent] >= c.min_views_per_cell)),
             cell_layers=int(np.median(count[extent])),
+            inscribed_m=inscribed_diameter_m(extent, c.raster_m),
             extent=extent,
             volume_extent=volume_extent,
         )
@@ -378,13 +380,24 @@ class ReliefAccumulator:
         return cells if cells.sum() >= min_cells else inside
 
 
+def _depth_inside_px(mask: np.ndarray) -> np.ndarray:
+    """Each cell's distance (px) to the outside of `mask`; the raster's border counts as outside."""
+    return cv2.distanceTransform(np.pad(mask, 1).astype(np.uint8), cv2.DIST_L2, 5)[1:-1, 1:-1]
+
+
+def inscribed_diameter_m(mask: np.ndarray, cell_m: float) -> float:
+    """Diameter (m) of the widest disc inside a mask of a raster of `cell_m` cells."""
+    if not mask.any():
+        return 0.0
+    return 2.0 * float(_depth_inside_px(mask).max()) * cell_m
+
+
 def _inside(mask: np.ndarray, inset_px: float, min_cells: int = MIN_DEPTH_CELLS) -> np.ndarray:
     """The cells of `mask` farther than `inset_px` from its outline; `mask` where under `min_cells`
     are (a small extent)."""
     if inset_px <= 0:
         return mask
-    dist = cv2.distanceTransform(np.pad(mask, 1).astype(np.uint8), cv2.DIST_L2, 5)[1:-1, 1:-1]
-    inner = dist > inset_px
+    inner = _depth_inside_px(mask) > inset_px
     return inner if inner.sum() >= min_cells else mask
 
 

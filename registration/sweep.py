@@ -46,6 +46,14 @@ class SweepView:
         return self.T_world_cam[:3, 3]
 
 
+def sweep_resolves(width_m: float, cfg: SweepConfig) -> bool:
+    """Whether the sweep resolves a spall's depth: its widest inscribed disc (m) spans at least
+    `cfg.min_resolved_patches` of the finest correlation patch (a narrower cavity's floor is
+    averaged with the face and its walls)."""
+    patch_m = cfg.refine_patch_m if cfg.refine_patch_m is not None else cfg.patch_m
+    return width_m >= cfg.min_resolved_patches * patch_m
+
+
 def _max_radius2(cam: CameraCalibration) -> float:
     """Squared normalised radius of the image's corners (undistorted), with a margin."""
     corners = np.array([[0, 0], [cam.width - 1, 0], [0, cam.height - 1], [cam.width - 1, cam.height - 1]])

@@ -70,7 +70,7 @@ def register_cmd(
 
         files["report"] = write_report(load_outputs(out))
     table = Table(title=f"{len(result.defects)} defects")
-    for col in ("id", "class", "area cm²", "depth mm", "length m", "width mm", "views"):
+    for col in ("id", "class", "area cm²", "depth mm", "length m", "width mm", "views", "coverage"):
         table.add_column(col)
     for d in result.defects:
         table.add_row(
@@ -81,6 +81,7 @@ def register_cmd(
             "" if d.length_m is None else f"{d.length_m:.2f}",
             "" if d.max_width_m is None else f"{d.max_width_m * 1e3:.1f}",
             str(d.views),
+            "[yellow]at its edge: lower bounds[/yellow]" if d.at_coverage_edge else "whole",
         )
     console.print(table)
     a = result.alignment

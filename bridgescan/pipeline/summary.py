@@ -59,6 +59,11 @@ def results_table(evaluation: Path, registration: Path) -> Table | None:
                 shift_m = s.get("pose_shift_m_median")
                 if shift_m is not None:
                     table.add_row(f"{kind} shift from the trajectory alone (median)", _mm(shift_m))
+            if s.get("cut_by_coverage"):
+                table.add_row(
+                    f"{kind} found but cut by the map's coverage (left out of the errors): marked",
+                    f"{s['cut_flagged']} / {s['cut_by_coverage']}",
+                )
             if s.get("beyond_planned_gsd"):
                 table.add_row(
                     f"{kind} seen only beyond the planned GSD: found / seen",

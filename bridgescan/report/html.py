@@ -52,7 +52,18 @@ def _depth_note(d: dict) -> str:
     note = "<br>(" + ", ".join(parts) + ")"
     if (layers is not None and layers < FEW_DEPTH_LAYERS) or (cov is not None and cov < LOW_DEPTH_COVERAGE):
         note += "<br><b>few views: read with care</b>"
+    if d.get("depth_resolved") is False:
+        note += "<br><b>narrower than the sweep resolves: depth and volume likely shallow</b>"
     return note
+
+
+def _edge_note(d: dict) -> str:
+    """A defect the flight's coverage cuts (registration/coverage.py): its figures are lower bounds."""
+    if not d.get("at_coverage_edge"):
+        return ""
+    share = d.get("surroundings_mapped")
+    seen = f", {share:.0%} of its surroundings mapped" if share is not None else ""
+    return f"<br><b>at the coverage edge{seen}: a lower bound, fly it whole</b>"
 
 
 def crop_of(o: RegistrationOutputs, d: dict, margin_px: int = 30) -> np.ndarray | None:
@@ -217,7 +228,7 @@ def write_report(o: RegistrationOutputs, path: Path | str | None = None) -> Path
             f"<tr class='{d['class']}'><td>{html.escape(d['id'])}</td><td>{d['class']}</td>"
             f"<td>{_fmt(d.get('lat_deg'), 1, 7)}, {_fmt(d.get('lon_deg'), 1, 7)}<br>"
             f"({', '.join(f'{x:.2f}' for x in d['centroid_world_m'])}) m</td>"
-            f"<td>{_fmt(d['area_m2'], 1e4)}</td><td>{_fmt(d['extent_m'], 100)}</td>"
+            f"<td>{_fmt(d['area_m2'], 1e4)}{_edge_note(d)}</td><td>{_fmt(d['extent_m'], 100)}</td>"
             f"<td>{_fmt(d.get('max_depth_m'), 1e3)} / {_fmt(d.get('mean_depth_m'), 1e3)}"
             f"{_depth_note(d)}</td>"
             f"<td>{_fmt(d.get('volume_m3'), 1e6)}</td><td>{_fmt(d.get('length_m'), 1, 2)}</td>"

@@ -99,14 +99,20 @@ def _log_defects(rec, o: RegistrationOutputs) -> None:
 
 
 def _label(d: dict) -> str:
+    # cut by the map's coverage (registration/coverage.py): the figures are lower bounds
+    edge = " (at the coverage edge: at least)" if d.get("at_coverage_edge") else ""
     if d["class"] == "spalling":
         depth = d.get("max_depth_m")
-        return f"{d['id']} spalling {d['area_m2'] * 1e4:.0f} cm² " + (
-            f"{depth * 1e3:.0f} mm deep" if depth else ""
+        return (
+            f"{d['id']} spalling {d['area_m2'] * 1e4:.0f} cm² "
+            + (f"{depth * 1e3:.0f} mm deep" if depth else "")
+            + edge
         )
     width = d.get("max_width_m")
-    return f"{d['id']} crack {d.get('length_m') or 0:.2f} m" + (
-        f" {width * 1e3:.1f} mm wide" if width else ""
+    return (
+        f"{d['id']} crack {d.get('length_m') or 0:.2f} m"
+        + (f" {width * 1e3:.1f} mm wide" if width else "")
+        + edge
     )
 
 

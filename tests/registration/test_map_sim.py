@@ -92,6 +92,8 @@ def test_oracle_registration_meets_targets(scan_log, tmp_path):
     assert s["false_per_10m2"] <= 1.0
     for m in ev.matches:
         if m.kind == "spalling" and m.found and m.in_scope:
+            # the scan maps each spall and the face around it: none is marked at the coverage edge
+            assert m.mapped_share >= 0.9 and not m.cut_by_coverage and not m.flagged_at_edge
             assert m.position_error_m <= 0.05  # map-relative
             assert 0.05 < m.world_position_error_m < 1.5  # absolute: the GPS bias is in it
             assert abs(m.area_rel_error) <= 0.06

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from registration.config import ReliefConfig
-from registration.relief import ReliefAccumulator, plane_of
+from registration.relief import ReliefAccumulator, inscribed_diameter_m, plane_of
 
 RADIUS_M, DEPTH_M, BLUR_M = 0.05, 0.02, 0.006
 
@@ -243,3 +243,29 @@ def test_a_segmented_cavity_is_outlined_by_its_cells_not_by_the_blurred_depressi
         assert m.area_m2 == pytest.approx(true_m2, rel=0.06), m.area_m2 / true_m2
     else:
         assert m.extent_from_depth and m.area_m2 > 1.1 * true_m2, m.area_m2 / true_m2
+
+
+def test_the_extents_inscribed_width_is_its_widest_disc():
+    """The width a spall's depth is resolved by (`SweepConfig.min_resolved_patches`): a 10 x 3 cm
+    ellipse is 3 cm wide, a 10 cm disc 10 cm, whatever their areas."""
+    res = 0.002
+    uv = np.stack(np.meshgrid(np.arange(-0.08, 0.08, res), np.arange(-0.08, 0.08, res)), axis=-1)
+    ellipse = (uv[..., 0] / 0.05) ** 2 + (uv[..., 1] / 0.015) ** 2 < 1.0
+    disc = np.hypot(uv[..., 0], uv[..., 1]) < 0.05
+    assert inscribed_diameter_m(ellipse, res) == pytest.approx(0.03, abs=2 * res)
+    assert inscribed_diameter_m(disc, res) == pytest.approx(0.10, abs=2 * res)
+    edge = np.zeros((20, 20), bool)
+    edge[:, :8] = True  # a band at the raster's border is as wide as it is (the border is not its edge)
+    assert inscribed_diameter_m(edge, res) == pytest.approx(8 * res, abs=2 * res)
+    assert inscribed_diameter_m(np.zeros((5, 5), bool), res) == 0.0
+
+
+def test_a_segmented_cavity_reports_its_inscribed_width():
+    plane = plane_of(np.array([0.0, 0.0, 1.0]), np.zeros(3))
+    g = np.arange(-0.06, 0.061, 0.01)
+    cells = np.array([(x, y) for x in g for y in g if np.hypot(x, y) < RADIUS_M - 0.005])
+    acc = ReliefAccumulator(plane, cells, 0.01, ReliefConfig(segment_grow_fraction=0.0))
+    _layers(acc, 5, np.random.default_rng(0))
+    m = acc.measure(segmented=True)
+    # the cells' discs reach 0.6 cell past the outermost cell centres (4 cm from the centre)
+    assert 0.08 <= m.inscribed_m <= 0.10

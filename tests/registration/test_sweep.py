@@ -19,6 +19,7 @@ from registration.sweep import (
     pair_scores,
     pick_pairs,
     sweep_reliefs,
+    sweep_resolves,
 )
 
 F_PX, W, H = 458.0, 376, 240
@@ -335,3 +336,10 @@ def test_a_depression_stereo_read_shallow_takes_the_sweeps_extent(texture, stere
         assert area(0.7) == pytest.approx(np.pi * RADIUS_M**2, rel=0.2)
     else:
         assert area(0.7) == pytest.approx(middle_m2)
+
+
+def test_the_sweep_resolves_spalls_four_finest_patches_wide():
+    cfg = SweepConfig()  # the finest patch: refine_patch_m, 18 mm
+    assert sweep_resolves(0.085, cfg) and sweep_resolves(4 * 0.018, cfg)
+    assert not sweep_resolves(0.042, cfg)
+    assert not sweep_resolves(0.10, SweepConfig(refine_patch_m=None))  # the 30 mm patch alone
