@@ -119,7 +119,9 @@ def step_properties(g: DepthStepFinding) -> dict:
 
 
 def write_geojson(path: Path | str, result: RegistrationResult) -> Path:
-    """FeatureCollection: a Polygon (the outline; a Point without one) per defect, [lon, lat, alt]."""
+    """FeatureCollection: a Polygon (the outline; a Point without one) per defect and a LineString
+    per depth step, [lon, lat, alt]; every feature's properties hold its centroid's `lat_deg`,
+    `lon_deg` and `alt_m`."""
     feats = []
     for d in result.defects:
         if d.lat_deg is None:
@@ -140,7 +142,9 @@ def write_geojson(path: Path | str, result: RegistrationResult) -> Path:
                 if len(coords) >= 2
                 else {"type": "Point", "coordinates": coords[0]}
             )
-            feats.append({"type": "Feature", "id": g.id, "geometry": geom, "properties": step_properties(g)})
+            lat, lon, alt = (float(x) for x in result.anchor.to_wgs84(g.centroid_world)[0])
+            props = step_properties(g) | {"lat_deg": lat, "lon_deg": lon, "alt_m": alt}
+            feats.append({"type": "Feature", "id": g.id, "geometry": geom, "properties": props})
     doc = {"type": "FeatureCollection", "features": feats}
     if result.anchor is not None:
         a = result.anchor

@@ -46,11 +46,14 @@ def demo_run(tmp_path_factory) -> tuple[Path, subprocess.CompletedProcess]:
     return out, run
 
 
-def _features_enu(geojson: dict) -> list[tuple[str, np.ndarray]]:
+def _features_enu(geojson: dict, classes: tuple[str, ...] | None = None) -> list[tuple[str, np.ndarray]]:
+    """(class, ENU position) of each feature (of `classes`, default all) from its lat/lon/alt."""
     a = geojson["anchor"]
     out = []
     for f in geojson["features"]:
         p = f["properties"]
+        if classes is not None and p["class"] not in classes:
+            continue
         e, n, u = pymap3d.geodetic2enu(
             p["lat_deg"], p["lon_deg"], p["alt_m"], a["lat_deg"], a["lon_deg"], a["alt_m"]
         )
@@ -82,7 +85,7 @@ def test_demo_writes_report_recording_and_geojson(demo_run):
     # every region the classifier found lies on the structure the flight saw (pier1, 1.5 m away)
     pier = next(e for e in _structure(out)["elements"] if e["name"] == "pier1")
     lo, hi = np.min(pier["footprint"], axis=0), np.max(pier["footprint"], axis=0)
-    for kind, p in _features_enu(geojson):
+    for kind, p in _features_enu(geojson, ("crack", "spalling")):
         outside = np.maximum(np.maximum(lo - p[:2], p[:2] - hi), 0.0)
         assert np.linalg.norm(outside) < 0.5, (kind, p)
 

@@ -189,8 +189,12 @@ def test_geometric_detector_finds_spalls_the_classifier_misses(scan_log, tmp_pat
     for g in result.depth_steps:
         assert 0.006 <= g.step_m <= cfg.geometric.max_step_m and g.length_m >= 0.05
     files = write_outputs(tmp_path / "out", result)
-    kinds = [f["properties"]["class"] for f in json.loads(files["geojson"].read_text())["features"]]
-    assert kinds.count("depth_step") == len(result.depth_steps)
+    feats = json.loads(files["geojson"].read_text())["features"]
+    steps = [f["properties"] for f in feats if f["properties"]["class"] == "depth_step"]
+    assert len(steps) == len(result.depth_steps)
+    for props, g in zip(steps, result.depth_steps, strict=True):  # georeferenced like the defects
+        got = result.anchor.to_world(props["lat_deg"], props["lon_deg"], props["alt_m"])
+        np.testing.assert_allclose(got, g.centroid_world, atol=1e-6)
     cfg.geometric.enabled = False
     off = register(blind, vio, "oracle", cfg)
     assert off.depth_steps == [] and off.edge_cells is None
