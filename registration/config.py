@@ -226,7 +226,8 @@ class SweepConfig(_Model):
     # a spall narrower than this many of the finest correlation patch (its widest inscribed disc)
     # is marked `depth_resolved` False: the patch averages its floor with the face and its walls.
     # Oracle scans of seeds 0-7 (README): the three in-scope spalls 33-42 mm wide read 36-39%
-    # shallow or 11% deep (volume -29..-81%, +22%); the others, 85 mm and wider, within 14%
+    # shallow or 11% deep (volume -29..-81%, +22%); the others, 85 mm and wider, within 14%.
+    # The demo flight's 68 mm spall11 is marked too (+20% max depth and volume at d51ac35)
     min_resolved_patches: float = Field(4.0, ge=0.0)
 
 

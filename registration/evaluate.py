@@ -183,18 +183,6 @@ def _crack_offset_m(d: DefectTruth, part: np.ndarray | None, centroid: np.ndarra
     return float(np.linalg.norm(c - part))
 
 
-def _tangents(d: DefectTruth) -> np.ndarray | None:
-    """Unit tangents (N, 3) of a crack's polylines at `_points(d)`; None for a spall."""
-    if d.kind != "crack" or not d.polylines_world:
-        return None
-    out = []
-    for p in d.polylines_world:
-        p = np.asarray(p, float).reshape(-1, 3)
-        t = np.gradient(p, axis=0) if len(p) > 1 else np.zeros_like(p)
-        out.append(t / np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-12))
-    return np.concatenate(out)
-
-
 def seen_length_m(d: DefectTruth, seen_tree: cKDTree, tol_m: float) -> float:
     """Length of a crack's polylines whose segments have both ends within tol_m of a seen cell."""
     total = 0.0
@@ -333,10 +321,11 @@ def pose_shift_m(
 ) -> float | None:
     """The in-plane shift (m) the views' estimated poses put on the true defect `d` (module
     docstring): the norm of the median over the views of each view's median shift of the defect's
-    points (for a crack: across it) that lie in its image and face it within `max_incidence_deg`
-    (grazing rays turn small angular errors into long shifts). `true_T_world_cam`: the views' true
-    poses by index (`true_camera_poses`); None when no view with one sees the defect."""
-    X, tangent = _points(d), _tangents(d)
+    points that lie in its image and face it within `max_incidence_deg` (grazing rays turn small
+    angular errors into long shifts). A crack's shift counts along it as well as across: its
+    position error is its region's centroid against its covered part's. `true_T_world_cam`: the
+    views' true poses by index (`true_camera_poses`); None when no view with one sees the defect."""
+    X = _points(d)
     n = np.asarray(d.normal_world, float)
     n = n / np.linalg.norm(n)
     shifts = []
@@ -366,9 +355,6 @@ def pose_shift_m(
         hit = o + ((Xv[ok] - o) @ n / denom[ok])[:, None] * rays[ok]
         e = hit - Xv[ok]
         e = e - np.outer(e @ n, n)
-        if tangent is not None:  # a crack's position error is the offset across it
-            t = tangent[keep][ok]
-            e = e - (e * t).sum(axis=1, keepdims=True) * t
         shifts.append(np.median(e, axis=0))
     return float(np.linalg.norm(np.median(shifts, axis=0))) if shifts else None
 

@@ -58,7 +58,7 @@ class DefectMeasurement:
     depth_layers: int | None = None
     depth_coverage: float | None = None
     # False: the spall is narrower than the plane sweep resolves (SweepConfig.min_resolved_patches;
-    # its depth and volume likely read shallow); None: not measured by the sweep
+    # its depth and volume uncertain); None: not measured by the sweep
     depth_resolved: bool | None = None
     width_method: str | None = None  # crack: "profile" (sub-pixel) or "binary"
     geometric_edge_fraction: float | None = None  # share of the outline confirmed by depth edges

@@ -53,7 +53,7 @@ def _depth_note(d: dict) -> str:
     if (layers is not None and layers < FEW_DEPTH_LAYERS) or (cov is not None and cov < LOW_DEPTH_COVERAGE):
         note += "<br><b>few views: read with care</b>"
     if d.get("depth_resolved") is False:
-        note += "<br><b>narrower than the sweep resolves: depth and volume likely shallow</b>"
+        note += "<br><b>narrower than the sweep resolves: depth and volume uncertain</b>"
     return note
 
 

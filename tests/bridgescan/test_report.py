@@ -63,9 +63,9 @@ def test_a_spall_narrower_than_the_sweep_resolves_and_one_the_coverage_cuts_are_
     from bridgescan.report.html import _depth_note, _edge_note
 
     narrow = {"depth_source": "sweep", "depth_layers": 8, "depth_coverage": 1.0, "depth_resolved": False}
-    assert "likely shallow" in _depth_note(narrow)
-    assert "likely shallow" not in _depth_note(narrow | {"depth_resolved": True})
-    assert "likely shallow" not in _depth_note(narrow | {"depth_resolved": None})
+    assert "depth and volume uncertain" in _depth_note(narrow)
+    assert "depth and volume uncertain" not in _depth_note(narrow | {"depth_resolved": True})
+    assert "depth and volume uncertain" not in _depth_note(narrow | {"depth_resolved": None})
     cut = _edge_note({"at_coverage_edge": True, "surroundings_mapped": 0.52})
     assert "coverage edge, 52% of its surroundings mapped" in cut and "lower bound" in cut
     assert _edge_note({"at_coverage_edge": False, "surroundings_mapped": 1.0}) == ""

@@ -144,7 +144,8 @@ def _looking_down(p_world, tilt_about_x_deg: float = 0.0) -> np.ndarray:
 
 def test_the_trajectory_share_of_a_position_error_is_the_shift_its_poses_put_on_the_defect():
     """A view's estimated pose moved along the face by 3 cm puts the defect's texture 3 cm off (a
-    crack's only across it), a 1 degree tilt at 2 m 3.5 cm; a view from behind the face sees none."""
+    crack's along it too: its position is its covered part's centroid), a 1 degree tilt at 2 m
+    3.5 cm; a view from behind the face sees none."""
     from flightlog import CameraCalibration, Trajectory
     from registration.evaluate import pose_shift_m, true_camera_poses
 
@@ -169,7 +170,7 @@ def test_the_trajectory_share_of_a_position_error_is_the_shift_its_poses_put_on_
     assert shift(spall, across) == pytest.approx(0.03, abs=1e-6)
     assert shift(spall, along) == pytest.approx(0.03, abs=1e-6)
     assert shift(crack, across) == pytest.approx(0.03, abs=1e-6)
-    assert shift(crack, along) == pytest.approx(0.0, abs=1e-6)
+    assert shift(crack, along) == pytest.approx(0.03, abs=1e-6)
     assert shift(spall, _looking_down([0.5, 0.0, 2.0], 1.0)) == pytest.approx(
         2.0 * np.tan(np.radians(1.0)), rel=1e-3
     )
