@@ -391,8 +391,9 @@ class StructureMaskConfig(_Model):
 
 class CoverageConfig(_Model):
     """Defects the map's coverage cuts (registration/coverage.py): the share of a ring outside each
-    outline near cells classified in `min_views` views; under `min_share` the defect is at the
-    coverage edge (its area, volume and length are lower bounds)."""
+    outline near cells classified in `min_views` views; under `min_share`, or with an unmapped
+    stretch of the ring `max_gap_m` or longer, the defect is at the coverage edge (its area, volume
+    and length are lower bounds)."""
 
     enabled: bool = True
     ring_m: float = Field(0.04, gt=0.0)  # the ring's distance outside the outline (4 voxels) ...
@@ -400,6 +401,10 @@ class CoverageConfig(_Model):
     step_m: float = Field(0.01, gt=0.0)  # spacing of the ring's points
     min_views: int = Field(2, ge=1)  # views that classified a cell
     min_share: float = Field(0.9, ge=0.0, le=1.0)
+    # a crack cut at one end leaves its end cap off the map: 9-18 cm of its ring on the oracle scans
+    # of seeds 0-7, where whole defects' longest stretches were 0-3.3 cm but for one crack ending
+    # at the map's edge, 11.7 cm (README); None: the share alone
+    max_gap_m: float | None = Field(0.06, gt=0.0)
 
 
 class RegistrationConfig(_Model):

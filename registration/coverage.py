@@ -5,7 +5,11 @@ out of the last image, the band at an image's edge where stereo has no disparity
 measured on its mapped part only: its area, volume and length are lower bounds and its centroid is
 the mapped part's. Such a defect is marked: on a ring of points on its plane `ring_m` outside its
 outline, the share within `cover_m` of a map cell classified in enough views is its
-`surroundings_mapped` figure; under `min_share` the defect is `at_coverage_edge`. The map, not the
+`surroundings_mapped` figure; under `min_share`, or where an unmapped stretch of the ring runs
+`max_gap_m` or longer, the defect is `at_coverage_edge`. The stretch catches a crack the map cuts
+at one end: its ring runs along both of its long sides, and the end cap left off the map is a
+small share of it (measured: an oracle scan's crack mapped over 57% of its length, its region
+ending at the map's edge, 94% of its ring mapped). The map, not the
 images, decides: a spall at the left edge of every view that saw it is imaged whole and mapped in
 part (measured: an oracle scan's spall imaged by 4-5 views along its whole outline, 41% of its
 opening mapped). A defect within about `ring_m - cover_m` of a structure's corner is marked too,
@@ -26,6 +30,8 @@ from registration.relief import plane_of
 def ring_points_uv(outline_uv: np.ndarray, ring_m: float, step_m: float) -> np.ndarray:
     """(N, 2) points about `step_m` apart on the curve `ring_m` outside a polygon (K, 2, plane m)."""
     outline_uv = np.asarray(outline_uv, np.float64).reshape(-1, 2)
+    if len(outline_uv) == 0:
+        return np.zeros((0, 2))
     res = step_m / 2.0
     pad = ring_m + 4 * res
     lo = outline_uv.min(axis=0) - pad
@@ -47,29 +53,52 @@ def ring_points_uv(outline_uv: np.ndarray, ring_m: float, step_m: float) -> np.n
     return lo + curve[::every] * res
 
 
-def surroundings_mapped(
+def longest_gap(on_ring: np.ndarray) -> int:
+    """The longest run of False in a closed sequence of flags (all of it where none is True)."""
+    off = ~np.asarray(on_ring, bool)
+    if off.all():
+        return len(off)
+    if not off.any():
+        return 0
+    start = int(np.flatnonzero(~off)[0])  # start on a mapped point: no run wraps round the end
+    best = run = 0
+    for f in np.roll(off, -start):
+        run = run + 1 if f else 0
+        best = max(best, run)
+    return best
+
+
+def ring_mapped(
     outline_world: np.ndarray,
     normal_world: np.ndarray,
     centroid_world: np.ndarray,
     mapped: cKDTree,
     cfg: CoverageConfig,
     height_tol_m: float | None = None,
-) -> float:
-    """Share of the ring `cfg.ring_m` outside a defect's outline (on its plane) within `cfg.cover_m`,
-    along the plane, of a mapped cell no farther from the plane than `height_tol_m` (default
-    `cfg.cover_m`; `mapped`: the cells classified in enough views; module docstring); 0 for an
-    empty outline."""
+) -> tuple[float, float]:
+    """(share, longest unmapped stretch in m) of the ring `cfg.ring_m` outside a defect's outline
+    (on its plane): a ring point is mapped within `cfg.cover_m`, along the plane, of a mapped cell
+    no farther from the plane than `height_tol_m` (default `cfg.cover_m`; `mapped`: the cells
+    classified in enough views; module docstring). (0, inf) for an empty outline."""
     plane = plane_of(normal_world, centroid_world)
     outline_uv = plane.to_2d(np.asarray(outline_world, np.float64).reshape(-1, 3))
     ring = ring_points_uv(outline_uv, cfg.ring_m, cfg.step_m)
     if len(ring) == 0 or mapped.n == 0:
-        return 0.0
+        return 0.0, float("inf")
     tol = cfg.cover_m if height_tol_m is None else height_tol_m
     centre = plane.to_3d(ring.mean(axis=0, keepdims=True))[0]
     reach = float(np.max(np.linalg.norm(ring - ring.mean(axis=0), axis=1))) + cfg.cover_m
     near = mapped.data[mapped.query_ball_point(centre, np.hypot(reach, tol))]
     near = near[np.abs(plane.height(near)) <= tol]
     if len(near) == 0:
-        return 0.0
+        return 0.0, float("inf")
     dist, _ = cKDTree(plane.to_2d(near)).query(ring, distance_upper_bound=cfg.cover_m)
-    return float(np.mean(np.isfinite(dist)))
+    on = np.isfinite(dist)
+    step = float(np.mean(np.linalg.norm(np.diff(ring, axis=0, append=ring[:1]), axis=1)))
+    return float(np.mean(on)), longest_gap(on) * step
+
+
+def at_coverage_edge(share: float, gap_m: float, cfg: CoverageConfig) -> bool:
+    """Whether a defect whose ring is mapped by `share` with a longest unmapped stretch of `gap_m`
+    (`ring_mapped`) is at the coverage edge (module docstring)."""
+    return share < cfg.min_share or (cfg.max_gap_m is not None and gap_m >= cfg.max_gap_m)

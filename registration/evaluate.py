@@ -64,7 +64,7 @@ from scipy.spatial import cKDTree
 
 from flightlog import CameraCalibration, DefectsTruth, DefectTruth, FlightLog, Trajectory
 from registration.config import CoverageConfig, RegionConfig
-from registration.coverage import surroundings_mapped
+from registration.coverage import ring_mapped
 from registration.pipeline import RegistrationResult
 from registration.raster import PlaneFrame
 from registration.vote import ViewRecord
@@ -220,7 +220,7 @@ def opening_seen_fraction(
 
 
 def mapped_share(d: DefectTruth, tree: cKDTree | None, cfg: EvaluationConfig) -> float:
-    """Share of the face around a true spall's outline (`coverage.surroundings_mapped`, map cells
+    """Share of the face around a true spall's outline (the share of `coverage.ring_mapped`, map cells
     within `view_tol_m` plus its depth of the face) or of a crack's length within `view_tol_m`
     of the map cells in `tree`."""
     if tree is None:
@@ -236,7 +236,7 @@ def mapped_share(d: DefectTruth, tree: cKDTree | None, cfg: EvaluationConfig) ->
     # the map is moved into the true frame: a locally wrong trajectory can put the face a few cm
     # off the true one, so the ring is sought along the face within the in-view rule's tolerance
     tol = cfg.view_tol_m + (d.max_depth_m or 0.0)
-    return surroundings_mapped(d.outline_world, d.normal_world, d.centroid_world, tree, cfg.coverage, tol)
+    return ring_mapped(d.outline_world, d.normal_world, d.centroid_world, tree, cfg.coverage, tol)[0]
 
 
 def in_view(d: DefectTruth, seen_tree: cKDTree | None, cfg: EvaluationConfig) -> bool:

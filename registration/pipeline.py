@@ -15,7 +15,7 @@ from scipy.spatial import cKDTree
 from flightlog import FlightLog, Trajectory, read_tum
 from registration.align import WorldAlignment, estimate_alignment
 from registration.config import RegistrationConfig
-from registration.coverage import surroundings_mapped
+from registration.coverage import at_coverage_edge, ring_mapped
 from registration.depth_steps import DepthStepCollector, DepthStepFinding, EdgeCells, edge_fraction, findings
 from registration.evidence import CrackSegmentation, DetectionEvidence, EvidenceSource, OracleEvidence
 from registration.frames import FrameSource, ViewPoints
@@ -283,14 +283,16 @@ def _mark_coverage_edge(
     c = cfg.coverage
     mapped = cKDTree(surface.vertices_world[votes.views >= c.min_views])
     for d in defects:
-        share = surroundings_mapped(d.outline_world, d.normal_world, d.centroid_world, mapped, c)
-        d.surroundings_mapped, d.at_coverage_edge = share, share < c.min_share
+        share, gap_m = ring_mapped(d.outline_world, d.normal_world, d.centroid_world, mapped, c)
+        d.surroundings_mapped = share
+        d.at_coverage_edge = at_coverage_edge(share, gap_m, c)
         if d.at_coverage_edge:
             log.info(
-                "%s at the coverage edge (%.0f%% of its surroundings mapped): its area, volume and length"
-                " are lower bounds",
+                "%s at the coverage edge (%.0f%% of its surroundings mapped, %.2f m of them unmapped in"
+                " one stretch): its area, volume and length are lower bounds",
                 d.id,
-                100 * d.surroundings_mapped,
+                100 * share,
+                gap_m,
             )
 
 

@@ -7,7 +7,12 @@ from scipy.spatial import cKDTree
 
 from flightlog import DefectTruth
 from registration.config import CoverageConfig
-from registration.coverage import ring_points_uv, surroundings_mapped
+from registration.coverage import (
+    at_coverage_edge,
+    longest_gap,
+    ring_mapped,
+    ring_points_uv,
+)
 from registration.evaluate import (
     Evaluation,
     EvaluationConfig,
@@ -24,12 +29,20 @@ def _disc(x_m: float, radius_m: float, n: int = 48) -> np.ndarray:
     return np.stack([x_m + radius_m * np.cos(a), radius_m * np.sin(a), np.zeros(n)], axis=1)
 
 
-def _face(x0: float, x1: float, hole_at: tuple[float, float] | None = None) -> cKDTree:
+def _face(x0: float, x1: float, hole_at: tuple[float, float] | None = None, hole_m: float = 0.03) -> cKDTree:
     """Classified map cells on a 1 cm grid of the face z = 0 from x0 to x1 (m), 60 cm high; a
-    3 cm hole at `hole_at` (a patch of the face no view matched)."""
+    hole `hole_m` across at `hole_at` (a patch of the face no view matched)."""
     xs, ys = np.meshgrid(np.arange(x0, x1 + 1e-9, 0.01), np.arange(-0.3, 0.301, 0.01))
-    keep = np.ones(xs.shape, bool) if hole_at is None else np.hypot(xs - hole_at[0], ys - hole_at[1]) > 0.015
+    keep = (
+        np.ones(xs.shape, bool)
+        if hole_at is None
+        else np.hypot(xs - hole_at[0], ys - hole_at[1]) > hole_m / 2
+    )
     return cKDTree(np.stack([xs[keep], ys[keep], np.zeros(keep.sum())], axis=1))
+
+
+def _share(*args) -> float:
+    return ring_mapped(*args)[0]
 
 
 def test_the_ring_runs_its_distance_outside_the_outline():
@@ -47,17 +60,17 @@ def test_a_spall_the_map_cuts_is_at_the_coverage_edge():
     face = _face(-0.6, 0.3, hole_at=(-0.16, 0.0))  # the map ends at x = 0.3 m
     normal = np.array([0.0, 0.0, 1.0])
     whole = _disc(0.0, 0.10)  # 16 cm of face around it on the map, a small hole under its ring
-    assert surroundings_mapped(whole, normal, np.zeros(3), face, cfg) >= 0.95
+    assert _share(whole, normal, np.zeros(3), face, cfg) >= 0.95
     cut = _disc(0.25, 0.10)  # its mapped part: it runs on past the map's edge
-    share = surroundings_mapped(cut, normal, np.array([0.25, 0, 0]), face, cfg)
+    share = _share(cut, normal, np.array([0.25, 0, 0]), face, cfg)
     assert share < cfg.min_share
     # a region is made of map cells: where the map cuts it, its outline runs along the map's edge
-    assert surroundings_mapped(_disc(0.20, 0.10), normal, np.array([0.2, 0, 0]), face, cfg) < cfg.min_share
+    assert _share(_disc(0.20, 0.10), normal, np.array([0.2, 0, 0]), face, cfg) < cfg.min_share
     # an outline 3 cm short of the edge: whole (the ring, 4 cm out, is within 2 cm of the map)
-    assert surroundings_mapped(_disc(0.17, 0.10), normal, np.array([0.17, 0, 0]), face, cfg) >= cfg.min_share
+    assert _share(_disc(0.17, 0.10), normal, np.array([0.17, 0, 0]), face, cfg) >= cfg.min_share
     # another surface 5 cm in front of the face does not map the face's ring
     off = cKDTree(face.data + np.array([0.0, 0.0, 0.05]))
-    assert surroundings_mapped(whole, normal, np.zeros(3), off, cfg) == 0.0
+    assert _share(whole, normal, np.zeros(3), off, cfg) == 0.0
 
 
 def test_the_share_of_a_true_defect_the_map_has():
@@ -117,3 +130,31 @@ def test_a_curved_crack_is_placed_by_the_centroid_of_the_part_a_region_covers():
     part = crack_part_centroid(crack, cells + shift, 0.05)
     assert 0.02 < np.linalg.norm(centroid + shift - part) < 0.04
     assert crack_part_centroid(crack, cells + np.array([0, 0, 0.5]), 0.05) is None
+
+
+def test_the_longest_unmapped_stretch_of_a_closed_ring():
+    assert longest_gap(np.array([1, 0, 0, 1, 0, 1], bool)) == 2
+    assert longest_gap(np.array([0, 0, 1, 1, 0, 0, 0], bool)) == 5  # round the ring's end
+    assert longest_gap(np.ones(4, bool)) == 0 and longest_gap(np.zeros(4, bool)) == 4
+
+
+def _band(x0: float, x1: float, half_width_m: float = 0.01) -> np.ndarray:
+    """A crack region's outline: a band along x on the face z = 0."""
+    w = half_width_m
+    return np.array([[x0, -w, 0], [x1, -w, 0], [x1, w, 0], [x0, w, 0]])
+
+
+def test_a_crack_the_map_cuts_at_one_end_leaves_a_long_stretch_of_its_ring_unmapped():
+    """Its ring runs along both long sides of the band: the end cap off the map is a small share of
+    it, so the share alone passes it; the stretch does not."""
+    cfg = CoverageConfig()
+    face = _face(-0.6, 0.3, hole_at=(0.0, 0.05), hole_m=0.065)  # the map ends at x = 0.3 m
+    normal = np.array([0.0, 0.0, 1.0])
+    cut = _band(-0.5, 0.29)  # its region ends at the map's edge
+    share, gap = ring_mapped(cut, normal, np.array([-0.1, 0, 0]), face, cfg)
+    assert share >= cfg.min_share and gap >= cfg.max_gap_m and at_coverage_edge(share, gap, cfg)
+    assert not at_coverage_edge(share, gap, cfg.model_copy(update={"max_gap_m": None}))
+    whole = _band(-0.5, 0.15)  # ends 15 cm inside the map; the hole on its ring leaves a short gap
+    share, gap = ring_mapped(whole, normal, np.array([-0.18, 0, 0]), face, cfg)
+    assert share >= cfg.min_share and 0 < gap < cfg.max_gap_m and not at_coverage_edge(share, gap, cfg)
+    assert ring_mapped(np.zeros((0, 3)), normal, np.zeros(3), face, cfg) == (0.0, float("inf"))
