@@ -219,18 +219,35 @@ def opening_seen_fraction(
     return float(np.mean(dist <= cfg.opening_cover_m))
 
 
+def _near_along_face(p: np.ndarray, normal: np.ndarray, tree: cKDTree, along_m: float, across_m: float):
+    """Whether each point (N, 3) has a cell of `tree` within `along_m` of it along the face (of unit
+    `normal`) and `across_m` across it."""
+    out = np.zeros(len(p), bool)
+    for k, idx in enumerate(tree.query_ball_point(p, np.hypot(along_m, across_m))):
+        q = tree.data[idx] - p[k]
+        h = q @ normal
+        along = np.linalg.norm(q - np.outer(h, normal), axis=1)
+        out[k] = bool(np.any((np.abs(h) <= across_m) & (along <= along_m)))
+    return out
+
+
 def mapped_share(d: DefectTruth, tree: cKDTree | None, cfg: EvaluationConfig) -> float:
     """Share of the face around a true spall's outline (the share of `coverage.ring_mapped`, map cells
-    within `view_tol_m` plus its depth of the face) or of a crack's length within `view_tol_m`
-    of the map cells in `tree`."""
+    within `view_tol_m` plus its depth of the face) or of a crack's length with map cells of `tree`
+    within `view_tol_m` along the face and twice that across it, at both ends of a segment."""
     if tree is None:
         return 0.0
     if d.kind == "crack":
-        total = sum(
-            float(np.linalg.norm(np.diff(np.asarray(p, float).reshape(-1, 3), axis=0), axis=1).sum())
-            for p in d.polylines_world
-        )
-        return seen_length_m(d, tree, cfg.view_tol_m) / total if total > 0 else 0.0
+        # the map is moved into the true frame: a locally wrong trajectory can put the face a few cm
+        # off the true one (the demo flight's crack01: 2.3-3.3 cm), not along it
+        n = np.asarray(d.normal_world, float) / np.linalg.norm(d.normal_world)
+        total = seen = 0.0
+        for line in d.polylines_world:
+            p = np.asarray(line, float).reshape(-1, 3)
+            near = _near_along_face(p, n, tree, cfg.view_tol_m, 2 * cfg.view_tol_m)
+            seg = np.linalg.norm(np.diff(p, axis=0), axis=1)
+            total, seen = total + float(seg.sum()), seen + float(seg[near[:-1] & near[1:]].sum())
+        return seen / total if total > 0 else 0.0
     if len(d.outline_world) < 3:
         return 0.0
     # the map is moved into the true frame: a locally wrong trajectory can put the face a few cm

@@ -79,6 +79,11 @@ def test_the_share_of_a_true_defect_the_map_has():
     assert mapped_share(crack, _seen_cells(-0.1, 1.1), cfg) > 0.99
     half = mapped_share(crack, _seen_cells(-0.1, 0.5), cfg)  # 3 cm tolerance past the edge
     assert 0.5 <= half <= 0.56
+    # a map whose face the trajectory put 3.5 cm off the true one (its cells along the crack): whole;
+    # another surface 10 cm in front of it maps none of it
+    for offset_m, share in ((0.035, 1.0), (0.10, 0.0)):
+        moved = cKDTree(_seen_cells(-0.1, 1.1).data + np.array([0.0, 0.0, offset_m]))
+        assert mapped_share(crack, moved, cfg) == share
     spall = _round_spall(0.0)  # 6 cm across: the ring runs 10 cm from its centre
     assert mapped_share(spall, _face(-0.3, 0.3), cfg) == 1.0
     assert 0.4 < mapped_share(spall, _face(-0.3, -0.015), cfg) < 0.6  # the map stops at its middle
