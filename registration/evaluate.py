@@ -183,12 +183,17 @@ def _crack_offset_m(d: DefectTruth, part: np.ndarray | None, centroid: np.ndarra
     return float(np.linalg.norm(c - part))
 
 
-def seen_length_m(d: DefectTruth, seen_tree: cKDTree, tol_m: float) -> float:
-    """Length of a crack's polylines whose segments have both ends within tol_m of a seen cell."""
+def seen_length_m(d: DefectTruth, seen_tree: cKDTree, tol_m: float, across_m: float | None = None) -> float:
+    """Length of a crack's polylines whose segments have both ends within tol_m of a seen cell (with
+    `across_m`: within tol_m along the crack's face and across_m across it, `_near_along_face`)."""
     total = 0.0
     for line in d.polylines_world:
         p = np.asarray(line, float).reshape(-1, 3)
-        near = seen_tree.query(p)[0] <= tol_m
+        if across_m is None:
+            near = seen_tree.query(p)[0] <= tol_m
+        else:
+            n = np.asarray(d.normal_world, float) / np.linalg.norm(d.normal_world)
+            near = _near_along_face(p, n, seen_tree, tol_m, across_m)
         total += float(np.linalg.norm(np.diff(p, axis=0), axis=1)[near[:-1] & near[1:]].sum())
     return total
 
@@ -240,13 +245,11 @@ def mapped_share(d: DefectTruth, tree: cKDTree | None, cfg: EvaluationConfig) ->
     if d.kind == "crack":
         # the map is moved into the true frame: a locally wrong trajectory can put the face a few cm
         # off the true one (the demo flight's crack01: 2.3-3.3 cm), not along it
-        n = np.asarray(d.normal_world, float) / np.linalg.norm(d.normal_world)
-        total = seen = 0.0
-        for line in d.polylines_world:
-            p = np.asarray(line, float).reshape(-1, 3)
-            near = _near_along_face(p, n, tree, cfg.view_tol_m, 2 * cfg.view_tol_m)
-            seg = np.linalg.norm(np.diff(p, axis=0), axis=1)
-            total, seen = total + float(seg.sum()), seen + float(seg[near[:-1] & near[1:]].sum())
+        total = sum(
+            float(np.linalg.norm(np.diff(np.asarray(p, float).reshape(-1, 3), axis=0), axis=1).sum())
+            for p in d.polylines_world
+        )
+        seen = seen_length_m(d, tree, cfg.view_tol_m, 2 * cfg.view_tol_m)
         return seen / total if total > 0 else 0.0
     if len(d.outline_world) < 3:
         return 0.0
