@@ -24,6 +24,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from registration.config import CoverageConfig
+from registration.raster import PlaneFrame
 from registration.relief import plane_of
 
 
@@ -68,6 +69,26 @@ def longest_gap(on_ring: np.ndarray) -> int:
     return best
 
 
+def mapped_on_plane(
+    points_uv: np.ndarray, plane: PlaneFrame, mapped: cKDTree, along_m: float, height_tol_m: float
+) -> np.ndarray:
+    """Whether each point (N, 2, on `plane`) has a cell of `mapped` within `along_m` of it along the
+    plane and no farther than `height_tol_m` from the plane (a map shifted a few cm off the face by
+    the trajectory still counts; along it, it does not)."""
+    points_uv = np.asarray(points_uv, np.float64).reshape(-1, 2)
+    if len(points_uv) == 0 or mapped.n == 0:
+        return np.zeros(len(points_uv), bool)
+    mid = points_uv.mean(axis=0)
+    centre = plane.to_3d(mid[None])[0]
+    reach = float(np.max(np.linalg.norm(points_uv - mid, axis=1))) + along_m
+    near = mapped.data[mapped.query_ball_point(centre, np.hypot(reach, height_tol_m))]
+    near = near[np.abs(plane.height(near)) <= height_tol_m]
+    if len(near) == 0:
+        return np.zeros(len(points_uv), bool)
+    dist, _ = cKDTree(plane.to_2d(near)).query(points_uv, distance_upper_bound=along_m)
+    return np.isfinite(dist)
+
+
 def ring_mapped(
     outline_world: np.ndarray,
     normal_world: np.ndarray,
@@ -83,17 +104,10 @@ def ring_mapped(
     plane = plane_of(normal_world, centroid_world)
     outline_uv = plane.to_2d(np.asarray(outline_world, np.float64).reshape(-1, 3))
     ring = ring_points_uv(outline_uv, cfg.ring_m, cfg.step_m)
-    if len(ring) == 0 or mapped.n == 0:
+    if len(ring) == 0:
         return 0.0, float("inf")
     tol = cfg.cover_m if height_tol_m is None else height_tol_m
-    centre = plane.to_3d(ring.mean(axis=0, keepdims=True))[0]
-    reach = float(np.max(np.linalg.norm(ring - ring.mean(axis=0), axis=1))) + cfg.cover_m
-    near = mapped.data[mapped.query_ball_point(centre, np.hypot(reach, tol))]
-    near = near[np.abs(plane.height(near)) <= tol]
-    if len(near) == 0:
-        return 0.0, float("inf")
-    dist, _ = cKDTree(plane.to_2d(near)).query(ring, distance_upper_bound=cfg.cover_m)
-    on = np.isfinite(dist)
+    on = mapped_on_plane(ring, plane, mapped, cfg.cover_m, tol)
     step = float(np.mean(np.linalg.norm(np.diff(ring, axis=0, append=ring[:1]), axis=1)))
     return float(np.mean(on)), longest_gap(on) * step
 

@@ -64,9 +64,9 @@ from scipy.spatial import cKDTree
 
 from flightlog import CameraCalibration, DefectsTruth, DefectTruth, FlightLog, Trajectory
 from registration.config import CoverageConfig, RegionConfig
-from registration.coverage import ring_mapped
+from registration.coverage import mapped_on_plane, ring_mapped
 from registration.pipeline import RegistrationResult
-from registration.raster import PlaneFrame
+from registration.relief import plane_of
 from registration.vote import ViewRecord
 
 
@@ -153,23 +153,29 @@ def _moved(T: np.ndarray, p: np.ndarray) -> np.ndarray:
     return p @ T[:3, :3].T + T[:3, 3]
 
 
+def _polylines(d: DefectTruth) -> list[np.ndarray]:
+    """A crack's branches, each (M, 3) in the truth's frame."""
+    return [np.asarray(p, float).reshape(-1, 3) for p in d.polylines_world]
+
+
+def _segment_lengths(line: np.ndarray) -> np.ndarray:
+    return np.linalg.norm(np.diff(line, axis=0), axis=1)
+
+
 def _points(d: DefectTruth) -> np.ndarray:
     if d.kind == "crack" and d.polylines_world:
-        return np.concatenate([np.asarray(p, float).reshape(-1, 3) for p in d.polylines_world])
+        return np.concatenate(_polylines(d))
     return np.asarray(d.centroid_world, float).reshape(1, 3)
 
 
 def crack_part_centroid(d: DefectTruth, cells_xyz: np.ndarray, near_m: float) -> np.ndarray | None:
     """The centroid of the part of a true crack that a region covers (the polylines' length within
     `near_m` of its cells, in the truth's frame), or None where no part is that near."""
-    mids, length = [], []
-    for p in d.polylines_world:
-        p = np.asarray(p, float).reshape(-1, 3)
-        mids.append(0.5 * (p[1:] + p[:-1]))
-        length.append(np.linalg.norm(np.diff(p, axis=0), axis=1))
-    if not mids:
+    lines = _polylines(d)
+    if not lines:
         return None
-    mids, length = np.concatenate(mids), np.concatenate(length)
+    mids = np.concatenate([0.5 * (p[1:] + p[:-1]) for p in lines])
+    length = np.concatenate([_segment_lengths(p) for p in lines])
     near = cKDTree(np.asarray(cells_xyz, float).reshape(-1, 3)).query(mids)[0] <= near_m
     if length[near].sum() <= 0:
         return None
@@ -185,16 +191,16 @@ def _crack_offset_m(d: DefectTruth, part: np.ndarray | None, centroid: np.ndarra
 
 def seen_length_m(d: DefectTruth, seen_tree: cKDTree, tol_m: float, across_m: float | None = None) -> float:
     """Length of a crack's polylines whose segments have both ends within tol_m of a seen cell (with
-    `across_m`: within tol_m along the crack's face and across_m across it, `_near_along_face`)."""
+    `across_m`: within tol_m along the crack's face and across_m across it, `coverage.mapped_on_plane`;
+    the polylines lie on the face, the plane through its centroid)."""
+    face = plane_of(d.normal_world, d.centroid_world)
     total = 0.0
-    for line in d.polylines_world:
-        p = np.asarray(line, float).reshape(-1, 3)
+    for p in _polylines(d):
         if across_m is None:
             near = seen_tree.query(p)[0] <= tol_m
         else:
-            n = np.asarray(d.normal_world, float) / np.linalg.norm(d.normal_world)
-            near = _near_along_face(p, n, seen_tree, tol_m, across_m)
-        total += float(np.linalg.norm(np.diff(p, axis=0), axis=1)[near[:-1] & near[1:]].sum())
+            near = mapped_on_plane(face.to_2d(p), face, seen_tree, tol_m, across_m)
+        total += float(_segment_lengths(p)[near[:-1] & near[1:]].sum())
     return total
 
 
@@ -205,8 +211,7 @@ def opening_seen_fraction(
     along the face, of a seen cell no farther from the face than its depth plus `view_tol_m`."""
     if len(d.outline_world) < 3:
         return 0.0
-    c, n = np.asarray(d.centroid_world, float), np.asarray(d.normal_world, float)
-    face = PlaneFrame.from_plane(n, -float(n @ c) / np.linalg.norm(n), c)  # origin: the centroid
+    face = plane_of(d.normal_world, d.centroid_world)
     outline = face.to_2d(np.asarray(d.outline_world, float))
     lo, hi = outline.min(axis=0), outline.max(axis=0)
     g = np.stack(np.meshgrid(np.arange(lo[0], hi[0], step_m), np.arange(lo[1], hi[1], step_m)), -1).reshape(
@@ -215,25 +220,8 @@ def opening_seen_fraction(
     g = g[MplPath(outline).contains_points(g)]
     if len(g) == 0:
         return 0.0
-    reach = float(np.max(np.linalg.norm(outline, axis=1))) + cfg.opening_cover_m
-    near = seen_tree.data[seen_tree.query_ball_point(c, reach + (d.max_depth_m or 0.0) + cfg.view_tol_m)]
-    near = near[np.abs(face.height(near)) <= (d.max_depth_m or 0.0) + cfg.view_tol_m]
-    if len(near) == 0:
-        return 0.0
-    dist, _ = cKDTree(face.to_2d(near)).query(g)
-    return float(np.mean(dist <= cfg.opening_cover_m))
-
-
-def _near_along_face(p: np.ndarray, normal: np.ndarray, tree: cKDTree, along_m: float, across_m: float):
-    """Whether each point (N, 3) has a cell of `tree` within `along_m` of it along the face (of unit
-    `normal`) and `across_m` across it."""
-    out = np.zeros(len(p), bool)
-    for k, idx in enumerate(tree.query_ball_point(p, np.hypot(along_m, across_m))):
-        q = tree.data[idx] - p[k]
-        h = q @ normal
-        along = np.linalg.norm(q - np.outer(h, normal), axis=1)
-        out[k] = bool(np.any((np.abs(h) <= across_m) & (along <= along_m)))
-    return out
+    tol = (d.max_depth_m or 0.0) + cfg.view_tol_m
+    return float(np.mean(mapped_on_plane(g, face, seen_tree, cfg.opening_cover_m, tol)))
 
 
 def mapped_share(d: DefectTruth, tree: cKDTree | None, cfg: EvaluationConfig) -> float:
@@ -245,10 +233,7 @@ def mapped_share(d: DefectTruth, tree: cKDTree | None, cfg: EvaluationConfig) ->
     if d.kind == "crack":
         # the map is moved into the true frame: a locally wrong trajectory can put the face a few cm
         # off the true one (the demo flight's crack01: 2.3-3.3 cm), not along it
-        total = sum(
-            float(np.linalg.norm(np.diff(np.asarray(p, float).reshape(-1, 3), axis=0), axis=1).sum())
-            for p in d.polylines_world
-        )
+        total = sum(float(_segment_lengths(p).sum()) for p in _polylines(d))
         seen = seen_length_m(d, tree, cfg.view_tol_m, 2 * cfg.view_tol_m)
         return seen / total if total > 0 else 0.0
     if len(d.outline_world) < 3:
