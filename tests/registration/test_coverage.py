@@ -10,6 +10,7 @@ from registration.config import CoverageConfig
 from registration.coverage import (
     at_coverage_edge,
     longest_gap,
+    mapped_on_plane,
     ring_mapped,
     ring_points_uv,
 )
@@ -21,6 +22,7 @@ from registration.evaluate import (
     mapped_share,
     summarize,
 )
+from registration.relief import plane_of
 from tests.registration.test_evaluate import _crack, _face_without_disc, _round_spall, _seen_cells
 
 
@@ -163,3 +165,13 @@ def test_a_crack_the_map_cuts_at_one_end_leaves_a_long_stretch_of_its_ring_unmap
     share, gap = ring_mapped(whole, normal, np.array([-0.18, 0, 0]), face, cfg)
     assert share >= cfg.min_share and 0 < gap < cfg.max_gap_m and not at_coverage_edge(share, gap, cfg)
     assert ring_mapped(np.zeros((0, 3)), normal, np.zeros(3), face, cfg) == (0.0, float("inf"))
+
+
+def test_a_point_is_mapped_by_a_cell_off_the_plane_but_not_by_one_beside_it():
+    """A map a trajectory error set 4 cm off the face still maps it; 4 cm along the face it does not."""
+    plane = plane_of(np.array([0.0, 0.0, 1.0]), np.zeros(3))
+    cells = cKDTree(np.array([[0.0, 0.0, 0.04], [1.0, 0.04, 0.0]]))
+    points = plane.to_2d(np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.5, 0.5, 0.0]]))
+    assert mapped_on_plane(points, plane, cells, 0.03, 0.06).tolist() == [True, False, False]
+    assert mapped_on_plane(points, plane, cells, 0.05, 0.06).tolist() == [True, True, False]
+    assert mapped_on_plane(points, plane, cells, 0.03, 0.03).tolist() == [False, False, False]
