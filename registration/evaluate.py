@@ -7,8 +7,9 @@ Matching rule:
   of a *seen* map cell, or seen cells cover at least `min_opening_seen` of its opening (points
   inside its outline within `opening_cover_m`, along the face, of a seen cell within its depth plus
   `view_tol_m` of the face: a map locally shifted by the trajectory still shows it); for a crack,
-  at least `min_crack_in_view_m` of its polylines (the shortest crack registration reports) lies
-  within `view_tol_m` of seen cells. A cell is seen when at least
+  at least `min_crack_in_view_m` of its polylines (the shortest crack registration reports) at least
+  `min_crack_width_m` wide lies within `view_tol_m` of seen cells (a crack 2 mm wide in its middle
+  and seen only along a 0.5 mm tail is not in view). A cell is seen when at least
   `min_views` views classified it and at least `min_views` views hit it at a GSD (range / focal
   length) no coarser than `max_gsd_factor` x the planned GSD (the mission plan's standoff / the
   focal length); a log without a plan has no GSD limit. Defects in view only beyond that GSD (seen
@@ -189,18 +190,29 @@ def _crack_offset_m(d: DefectTruth, part: np.ndarray | None, centroid: np.ndarra
     return float(np.linalg.norm(c - part))
 
 
-def seen_length_m(d: DefectTruth, seen_tree: cKDTree, tol_m: float, across_m: float | None = None) -> float:
+def seen_length_m(
+    d: DefectTruth,
+    seen_tree: cKDTree,
+    tol_m: float,
+    across_m: float | None = None,
+    min_width_m: float | None = None,
+) -> float:
     """Length of a crack's polylines whose segments have both ends within tol_m of a seen cell (with
     `across_m`: within tol_m along the crack's face and across_m across it, `coverage.mapped_on_plane`;
-    the polylines lie on the face, the plane through its centroid)."""
+    the polylines lie on the face, the plane through its centroid). With `min_width_m`, only segments
+    that wide (the mean of their ends' widths; all of them where the truth gives no widths)."""
     face = plane_of(d.normal_world, d.centroid_world)
     total = 0.0
-    for p in _polylines(d):
+    for i, p in enumerate(_polylines(d)):
         if across_m is None:
             near = seen_tree.query(p)[0] <= tol_m
         else:
             near = mapped_on_plane(face.to_2d(p), face, seen_tree, tol_m, across_m)
-        total += float(_segment_lengths(p)[near[:-1] & near[1:]].sum())
+        counted = near[:-1] & near[1:]
+        widths = np.asarray(d.widths_m[i], float) if i < len(d.widths_m) else np.zeros(0)
+        if min_width_m is not None and len(widths) == len(p):
+            counted &= 0.5 * (widths[:-1] + widths[1:]) >= min_width_m
+        total += float(_segment_lengths(p)[counted].sum())
     return total
 
 
@@ -249,7 +261,8 @@ def in_view(d: DefectTruth, seen_tree: cKDTree | None, cfg: EvaluationConfig) ->
     if seen_tree is None:
         return False
     if d.kind == "crack" and d.polylines_world:
-        return seen_length_m(d, seen_tree, cfg.view_tol_m) >= cfg.min_crack_in_view_m
+        seen = seen_length_m(d, seen_tree, cfg.view_tol_m, min_width_m=cfg.min_crack_width_m)
+        return seen >= cfg.min_crack_in_view_m
     # a spall's centroid is on the original surface; the map there is the cavity's floor
     tol = cfg.view_tol_m + ((d.max_depth_m or 0.0) if d.kind == "spalling" else 0.0)
     if np.any(seen_tree.query(_points(d))[0] <= tol):

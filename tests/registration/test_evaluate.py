@@ -48,6 +48,23 @@ def test_a_crack_is_in_view_only_where_a_reportable_length_of_it_is_seen():
     assert not in_view(crack, None, cfg)
 
 
+def test_a_crack_is_in_view_only_where_its_seen_part_is_wide_enough():
+    cfg = EvaluationConfig()
+    crack = _crack()
+    n = len(crack.polylines_world[0])
+    # 2 mm wide over its first half, a 0.5 mm tail over the second (the scope: 1 mm)
+    crack.widths_m = [np.where(np.arange(n) < n // 2, 0.002, 0.0005).tolist()]
+    crack.max_width_m = 0.002
+    wide, tail = _seen_cells(0.10, 0.30), _seen_cells(0.70, 0.90)
+    assert seen_length_m(crack, tail, cfg.view_tol_m) >= 0.2  # seen, but thin there
+    assert seen_length_m(crack, tail, cfg.view_tol_m, min_width_m=cfg.min_crack_width_m) == 0.0
+    assert not in_view(crack, tail, cfg)
+    assert seen_length_m(crack, wide, cfg.view_tol_m, min_width_m=cfg.min_crack_width_m) >= 0.2
+    assert in_view(crack, wide, cfg)
+    crack.widths_m = []  # a truth without widths: its whole length counts
+    assert in_view(crack, tail, cfg)
+
+
 def test_a_spall_is_in_view_within_its_depth_of_the_map():
     cfg = EvaluationConfig()
     cells = _seen_cells(-0.2, 0.2)
