@@ -201,17 +201,17 @@ def seen_length_m(
     `across_m`: within tol_m along the crack's face and across_m across it, `coverage.mapped_on_plane`;
     the polylines lie on the face, the plane through its centroid). With `min_width_m`, only segments
     that wide (the mean of their ends' widths; all of them where the truth gives no widths)."""
-    face = plane_of(d.normal_world, d.centroid_world)
+    face = plane_of(d.normal_world, d.centroid_world) if across_m is not None else None
     total = 0.0
     for i, p in enumerate(_polylines(d)):
-        if across_m is None:
+        if face is None:
             near = seen_tree.query(p)[0] <= tol_m
         else:
             near = mapped_on_plane(face.to_2d(p), face, seen_tree, tol_m, across_m)
         counted = near[:-1] & near[1:]
-        widths = np.asarray(d.widths_m[i], float) if i < len(d.widths_m) else np.zeros(0)
-        if min_width_m is not None and len(widths) == len(p):
-            counted &= 0.5 * (widths[:-1] + widths[1:]) >= min_width_m
+        if min_width_m is not None and i < len(d.widths_m) and len(d.widths_m[i]) == len(p):
+            w = np.asarray(d.widths_m[i], float)
+            counted &= 0.5 * (w[:-1] + w[1:]) >= min_width_m
         total += float(_segment_lengths(p)[counted].sum())
     return total
 

@@ -24,7 +24,10 @@ class PlaneFrame:
 
     @classmethod
     def from_plane(cls, normal: np.ndarray, offset: float, near: np.ndarray) -> PlaneFrame:
-        n = np.asarray(normal, float) / np.linalg.norm(normal)
+        """The plane normal . p + offset = 0 (normal of any length; both are scaled to a unit normal),
+        its origin the point of it nearest `near`."""
+        norm = float(np.linalg.norm(normal))
+        n, offset = np.asarray(normal, float) / norm, float(offset) / norm
         origin = near - (n @ near + offset) * n
         a = np.array([0.0, 0.0, 1.0]) if abs(n[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
         e1 = np.cross(a, n)

@@ -423,7 +423,6 @@ def _close(mask: np.ndarray, px: int) -> np.ndarray:
 def plane_of(normal_world: np.ndarray, centroid_world: np.ndarray) -> PlaneFrame:
     """The plane through a point with a normal (a defect's reference surface)."""
     n = np.asarray(normal_world, float)
-    n = n / np.linalg.norm(n)
     c = np.asarray(centroid_world, float)
     return PlaneFrame.from_plane(n, -float(n @ c), c)
 

@@ -38,3 +38,11 @@ def test_plane_fit_and_outline():
     ring = outline(rasterize(disc, 0.004, 0.01))
     r = np.linalg.norm(ring, axis=1)
     assert 0.095 < np.median(r) < 0.115
+
+
+def test_a_plane_from_a_normal_of_any_length_is_the_same_plane():
+    n = np.array([1.0, 0.2, 0.1]) / np.linalg.norm([1.0, 0.2, 0.1])
+    unit = PlaneFrame.from_plane(n, -2.0, np.zeros(3))
+    scaled = PlaneFrame.from_plane(3.0 * n, -6.0, np.zeros(3))
+    assert np.allclose(scaled.normal, unit.normal) and scaled.offset == pytest.approx(unit.offset)
+    assert np.allclose(scaled.origin, unit.origin) and abs(unit.height(unit.origin)) < 1e-12
