@@ -213,7 +213,7 @@ def _residuals(q, p, R, t) -> np.ndarray:
     return p - (q @ R.T + t)
 
 
-def _n_eff(r: np.ndarray) -> float:
+def effective_samples(r: np.ndarray) -> float:
     """Effective number of independent samples of a time series of residuals (AR(1) estimate)."""
     n = len(r)
     if n < 4:
@@ -251,7 +251,7 @@ def _covariance(q, p, R, t, w, dof: int, fixed_yaw_sigma: float | None, bias_sig
     H = np.einsum("nij,nik->jk", Wj, J)
     if fixed_yaw_sigma is not None and dof == 4:
         H[0, 0] += 1.0 / fixed_yaw_sigma**2  # the yaw came from the attitude, with its own sigma
-    cov = np.linalg.pinv(H) * (n / _n_eff(r))
+    cov = np.linalg.pinv(H) * (n / effective_samples(r))
     bias_var = var if bias_sigma_m is None else np.asarray(bias_sigma_m, float) ** 2
     k = 1 if dof == 4 else 3
     cov[k : k + 3, k : k + 3] += np.diag(bias_var)
@@ -298,7 +298,7 @@ def _attitude_yaw(fixes: HeadFixes, traj: Trajectory, bias_sigma_rad: float) -> 
     d = np.angle(np.exp(1j * (fixes.yaw_world_rad[ok] - np.arctan2(x_vio[:, 1], x_vio[:, 0]))))
     mean = float(np.angle(np.mean(np.exp(1j * d))))
     resid = np.angle(np.exp(1j * (d - mean)))
-    scatter = float(np.std(resid) / np.sqrt(_n_eff(resid[:, None])))
+    scatter = float(np.std(resid) / np.sqrt(effective_samples(resid[:, None])))
     return mean, float(np.hypot(scatter, bias_sigma_rad))
 
 

@@ -11,6 +11,10 @@ outlier_rejection:
 - "gnc": GTSAM's graduated non-convexity (GncLMOptimizer, TLS or Geman-McClure) over the
   whole graph after each new loop, odometry as known inliers.
 - "none": every loop in iSAM2 with the robust kernel only.
+
+Position fixes (slam/fixes.py: the autopilot's navigation estimate, in the VIO frame) enter a
+final batch solve, `optimise_with_fixes`, as robust GPSFactors beside the odometry and the
+accepted loops; they also fix the gauge, so the first key frame's tight prior is left out.
 """
 
 from __future__ import annotations
@@ -57,6 +61,7 @@ class PoseGraph:
         self.loops: list[LoopMeasurement] = []
         self._gnc_pending = 0
         self.n_optimisations = 0
+        self.n_fixes = 0  # position fixes in the last batch solve (optimise_with_fixes)
 
     # ------------------------------------------------------------ key frames
     def __len__(self) -> int:
@@ -202,6 +207,39 @@ class PoseGraph:
         self._gnc_pending = 0
         self._estimate = [result.atPose3(X(k)) for k in range(len(self._estimate))]
         self.n_optimisations += 1
+
+    def optimise_with_fixes(
+        self, keys: np.ndarray, p_vio_m: np.ndarray, sigma_m: np.ndarray, huber_k: float
+    ) -> np.ndarray:
+        """Batch Levenberg-Marquardt over the odometry, the accepted loops (robust) and a position
+        fix p_vio_m[i] (m, VIO frame) of the body at key frame keys[i], with per-axis standard
+        deviations sigma_m (3,) and a Huber kernel of huber_k sigmas; from the current estimate,
+        which it replaces. Call after the last key frame (iSAM2 is not updated). Returns the fixes'
+        residuals (K, 3), estimate minus fix."""
+        graph = gtsam.NonlinearFactorGraph()
+        for i in range(self._odometry.size()):
+            f = self._odometry.at(i)
+            if isinstance(f, gtsam.BetweenFactorPose3):
+                graph.add(f)
+        for loop in self.accepted_loops:
+            graph.add(self._loop_factor(loop, robust=True))
+        noise = gtsam.noiseModel.Robust.Create(
+            gtsam.noiseModel.mEstimator.Huber.Create(huber_k),
+            gtsam.noiseModel.Diagonal.Sigmas(np.asarray(sigma_m, dtype=float)),
+        )
+        for k, p in zip(keys, p_vio_m, strict=True):
+            graph.add(gtsam.GPSFactor(X(int(k)), gtsam.Point3(*map(float, p)), noise))
+        loose = gtsam.noiseModel.Diagonal.Sigmas(np.array([0.1] * 3 + [10.0] * 3))  # numerical anchor only
+        graph.add(gtsam.PriorFactorPose3(X(0), self._estimate[0], loose))
+        initial = gtsam.Values()
+        for k, pose in enumerate(self._estimate):
+            initial.insert(X(k), pose)
+        params = gtsam.LevenbergMarquardtParams()
+        result = gtsam.LevenbergMarquardtOptimizer(graph, initial, params).optimize()
+        self._estimate = [result.atPose3(X(k)) for k in range(len(self._estimate))]
+        self.n_fixes = len(keys)
+        self.n_optimisations += 1
+        return np.array([self._estimate[int(k)].translation() for k in keys]).reshape(-1, 3) - p_vio_m
 
     def _refresh_estimate(self) -> None:
         values = self.isam.calculateEstimate()

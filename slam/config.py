@@ -130,6 +130,23 @@ class BackendConfig(_Model):
     isam2_extra_iterations: int = 2  # extra iSAM2 updates after a loop to converge
 
 
+class FixConfig(_Model):
+    """The autopilot's position estimate (telemetry: GNSS and barometer) as position fixes in the
+    pose graph (slam/fixes.py)."""
+
+    # off: the log does not say how good a fix is, and fixes weighed as RTK-grade that are not
+    # drag the map to their error (slam/fixes.py, README)
+    enabled: bool = False
+    # the fixes' standard deviation (m): what the navigation delivers (RTK GNSS horizontally, a
+    # barometer vertically: the simulator's inspection navigation)
+    horizontal_sigma_m: float = Field(0.03, gt=0.0)
+    vertical_sigma_m: float = Field(0.05, gt=0.0)
+    max_dt_s: float = Field(0.06, gt=0.0)  # a fix this close in time to a key frame is its
+    huber_k: float = Field(1.345, gt=0.0)  # robust kernel of each fix, in sigmas
+    iterations: int = Field(2, ge=1)  # align the fixes and solve this often
+    min_fixes: int = Field(20, ge=1)  # fewer key frames with a fix: none used
+
+
 class SlamConfig(_Model):
     keyframes: KeyframeConfig = Field(default_factory=KeyframeConfig)
     features: FeatureConfig = Field(default_factory=FeatureConfig)
@@ -139,6 +156,7 @@ class SlamConfig(_Model):
     confirmation: ConfirmationConfig = Field(default_factory=ConfirmationConfig)
     drift: DriftConfig = Field(default_factory=DriftConfig)
     backend: BackendConfig = Field(default_factory=BackendConfig)
+    fixes: FixConfig = Field(default_factory=FixConfig)
 
     @classmethod
     def from_yaml(cls, path: Path | str) -> SlamConfig:

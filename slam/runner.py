@@ -63,7 +63,8 @@ def run_log(
     """Run loop closing over every stereo frame of `log` that has a VIO pose.
 
     Unreadable images are recorded in the log's issues and skipped (the VIO pose still
-    enters the corrected trajectory).
+    enters the corrected trajectory). With `cfg.fixes.enabled` the log's telemetry positions
+    join the final solve (slam/fixes.py).
     """
     log = log if isinstance(log, FlightLog) else FlightLog.open(log)
     if len(vio) == 0:
@@ -92,6 +93,8 @@ def run_log(
         if vio_states is not None:
             T_prev_cur, cov_rel, reset = vio_states[0][n], vio_states[1][n], bool(vio_states[2][n])
         slam.process(int(t), left, right, T_all[n], T_prev_cur, cov_rel, reset)
+    if slam.cfg.fixes.enabled:
+        slam.fuse_fixes(log)
     return slam.result(vio), slam
 
 
@@ -124,6 +127,7 @@ def write_outputs(result: SlamResult, slam: LoopClosingSlam, out: Path | str) ->
         "accepted": [loop_json(m) for m in result.accepted],
         "confirmed": [loop_json(m) for m in result.confirmed],
         "timings_ms_per_keyframe": result.timings.mean(),
+        "telemetry_fixes": None if result.fixes is None else result.fixes.to_dict(),
     }
     paths["loops"].write_text(json.dumps(summary, indent=1))
     return paths

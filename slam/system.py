@@ -15,13 +15,14 @@ from dataclasses import dataclass, field
 import gtsam
 import numpy as np
 
-from flightlog import Trajectory
+from flightlog import FlightLog, Trajectory
 from slam.backend import PoseGraph
 from slam.config import SlamConfig
 from slam.confirmation import LoopConfirmer
 from slam.correction import LiveCorrector, correct_trajectory, keyframe_corrections
 from slam.database import KeyframeDatabase
 from slam.features import FrameFeatures, StereoFeatureExtractor, StereoRig
+from slam.fixes import FixReport, fuse_fixes
 from slam.keyframes import KeyframeDecision, KeyframeSelector
 from slam.poses import compose_cov, mahalanobis2, pose_error, trajectory_from_poses
 from slam.verification import LoopMeasurement, PnpVerifier
@@ -72,6 +73,7 @@ class SlamResult:
     accepted: list[LoopMeasurement]
     counts: LoopCounts
     timings: SlamTimings
+    fixes: FixReport | None = None  # telemetry fixes in the final solve (slam/fixes.py)
 
 
 class LoopClosingSlam:
@@ -98,6 +100,7 @@ class LoopClosingSlam:
         self._acc_T = gtsam.Pose3()  # VIO motion since the last key frame
         self._acc_cov: np.ndarray | None = np.zeros((6, 6))
         self._reset_pending = False
+        self.fix_report: FixReport | None = None
 
     # ------------------------------------------------------------------ live
     def process(
@@ -250,21 +253,26 @@ class LoopClosingSlam:
         return d2 <= self.cfg.verification.gate_chi2_6dof
 
     # ------------------------------------------------------------ results
+    def fuse_fixes(self, flight: FlightLog) -> FixReport | None:
+        """After the last frame: solve the graph again with the log's telemetry position fixes
+        (slam/fixes.py); None where the log has too few."""
+        self.graph.flush()
+        kf_t = np.array([k.t_ns for k in self.keyframes], dtype=np.int64)
+        self.fix_report = fuse_fixes(self.graph, kf_t, flight, self.cfg.fixes)
+        return self.fix_report
+
     def result(self, vio_full_rate: Trajectory | None = None) -> SlamResult:
         """Optimised key frames and the full-rate corrected trajectory (of `vio_full_rate` if given)."""
         self.graph.flush()
         kf_t = np.array([k.t_ns for k in self.keyframes], dtype=np.int64)
         vio_kf = self.graph.vio_poses
         opt_kf = self.graph.optimized_poses()
-        if not self.graph.accepted_loops:
-            opt_kf = list(vio_kf)  # no loop: the optimum is the VIO itself, returned unchanged
+        unchanged = not self.graph.accepted_loops and self.fix_report is None
+        if unchanged:
+            opt_kf = list(vio_kf)  # neither loop nor fix: the optimum is the VIO itself, unchanged
         corrections = keyframe_corrections(vio_kf, opt_kf)
         if vio_full_rate is not None and len(kf_t):
-            corrected = (
-                vio_full_rate
-                if not self.graph.accepted_loops
-                else correct_trajectory(vio_full_rate, kf_t, corrections)
-            )
+            corrected = vio_full_rate if unchanged else correct_trajectory(vio_full_rate, kf_t, corrections)
         else:
             corrected = trajectory_from_poses(kf_t, opt_kf)
         return SlamResult(
@@ -278,6 +286,7 @@ class LoopClosingSlam:
             self.graph.accepted_loops,
             self.counts,
             self.timings,
+            self.fix_report,
         )
 
 
