@@ -104,6 +104,7 @@ class HeadFixes:
     position: str  # "geodetic" or "local"
     lever_arm_m: tuple[float, float, float]
     rejected: int  # samples without a good fix or with non-finite values
+    fix_type: np.ndarray | None = None  # (n,) MAVLink GPS_FIX_TYPE of each sample (NaN: not logged)
 
 
 def _lever_arm(flight: FlightLog, cfg: AlignConfig) -> tuple[tuple[float, float, float], str]:
@@ -184,7 +185,7 @@ def head_fixes(flight: FlightLog, cfg: AlignConfig, anchor=None) -> HeadFixes | 
         inside = (t[idx] >= gt[0]) & (t[idx] <= gt[-1])
         head_yaw = np.full(len(idx), np.nan)
         head_yaw[inside] = yaw[idx][inside] + np.interp(t[idx][inside], gt, gyaw)
-    return HeadFixes(t[idx], p_head, head_yaw, stream, use, arm, int(n - len(idx)))
+    return HeadFixes(t[idx], p_head, head_yaw, stream, use, arm, int(n - len(idx)), fix[idx])
 
 
 # -------------------------------------------------------------------- fitting

@@ -37,7 +37,7 @@ Navigation = Literal["inspection", "gnss"]
 # default (a plain GNSS receiver, 0.4 m error wandering over a minute and growing as the bridge
 # hides satellites) takes the vehicle into the piers at that clearance: nav="gnss" flies it.
 INSPECTION_NAV = {
-    "gps": {"horizontal_sigma_m": 0.03, "vertical_sigma_m": 0.05},
+    "gps": {"horizontal_sigma_m": 0.03, "vertical_sigma_m": 0.05, "rtk": True},
     "estimator": {
         "baro_sigma_m": 0.05,
         "dead_reckoning_drift_xy_m_s_per_sqrt_s": 0.0002,

@@ -213,7 +213,8 @@ class PoseGraph:
     ) -> np.ndarray:
         """Batch Levenberg-Marquardt over the odometry, the accepted loops (robust) and a position
         fix p_vio_m[i] (m, VIO frame) of the body at key frame keys[i], with per-axis standard
-        deviations sigma_m (3,) and a Huber kernel of huber_k sigmas; from the current estimate,
+        deviations sigma_m[i] ((K, 3), or (3,) for all) and a Huber kernel of huber_k sigmas; from
+        the current estimate,
         which it replaces. Call after the last key frame (iSAM2 is not updated). Returns the fixes'
         residuals (K, 3), estimate minus fix."""
         graph = gtsam.NonlinearFactorGraph()
@@ -223,11 +224,10 @@ class PoseGraph:
                 graph.add(f)
         for loop in self.accepted_loops:
             graph.add(self._loop_factor(loop, robust=True))
-        noise = gtsam.noiseModel.Robust.Create(
-            gtsam.noiseModel.mEstimator.Huber.Create(huber_k),
-            gtsam.noiseModel.Diagonal.Sigmas(np.asarray(sigma_m, dtype=float)),
-        )
-        for k, p in zip(keys, p_vio_m, strict=True):
+        sigmas = np.broadcast_to(np.asarray(sigma_m, dtype=float), (len(keys), 3))
+        huber = gtsam.noiseModel.mEstimator.Huber.Create(huber_k)
+        for k, p, sig in zip(keys, p_vio_m, sigmas, strict=True):
+            noise = gtsam.noiseModel.Robust.Create(huber, gtsam.noiseModel.Diagonal.Sigmas(sig.copy()))
             graph.add(gtsam.GPSFactor(X(int(k)), gtsam.Point3(*map(float, p)), noise))
         loose = gtsam.noiseModel.Diagonal.Sigmas(np.array([0.1] * 3 + [10.0] * 3))  # numerical anchor only
         graph.add(gtsam.PriorFactorPose3(X(0), self._estimate[0], loose))

@@ -134,13 +134,14 @@ class FixConfig(_Model):
     """The autopilot's position estimate (telemetry: GNSS and barometer) as position fixes in the
     pose graph (slam/fixes.py)."""
 
-    # off: the log does not say how good a fix is, and fixes weighed as RTK-grade that are not
-    # drag the map to their error (slam/fixes.py, README)
-    enabled: bool = False
-    # the fixes' standard deviation (m): what the navigation delivers (RTK GNSS horizontally, a
-    # barometer vertically: the simulator's inspection navigation)
-    horizontal_sigma_m: float = Field(0.03, gt=0.0)
-    vertical_sigma_m: float = Field(0.05, gt=0.0)
+    enabled: bool = True
+    # per MAVLink GPS_FIX_TYPE, the (horizontal, vertical) standard deviation (m) of the
+    # autopilot's position while it reports that fix: RTK fixed, RTK float. Other fixes (a plain
+    # 3D fix wanders by metres, slowly) are not used: weighed as RTK they drag the map to their
+    # error, and their weight cannot be told from the flight (slam/fixes.py)
+    sigma_by_fix_type_m: dict[int, tuple[float, float]] = Field(
+        default_factory=lambda: {6: (0.03, 0.05), 5: (0.3, 0.5)}
+    )
     max_dt_s: float = Field(0.06, gt=0.0)  # a fix this close in time to a key frame is its
     huber_k: float = Field(1.345, gt=0.0)  # robust kernel of each fix, in sigmas
     iterations: int = Field(2, ge=1)  # align the fixes and solve this often

@@ -8,16 +8,12 @@ the open) bounds it everywhere. Its positions, moved to the head IMU by the leve
 final batch solve as robust GPSFactors on the key frames they fall within `max_dt_s` of
 (`PoseGraph.optimise_with_fixes`).
 
-The fixes are weighed by the configured sigmas: what the navigation delivers (the defaults: RTK
-GNSS and a barometer, the simulator's inspection navigation). The log does not say how good each
-fix is (the simulator reports a plain 3D fix type for its RTK-grade navigation), and that decides
-whether fusing helps: on the demo log the SE(3)-aligned ATE went from 0.097 to 0.044 m, while on
-synthetic flights a plain receiver's 0.4 m wandering error weighed at these sigmas dragged a
-0.14 m loop-closed map to 0.61 m. Weighing the fixes by their residuals to the trajectory
-(inflated for their correlation) kept the second at 0.12-0.16 m but also lost the first (0.082 m):
-a slowly wandering fix and a slowly bent trajectory look alike. So it is off by default
-(`FixConfig.enabled`); turn it on where the navigation is known to be RTK-grade. The alignment's
-offset takes up a constant error (a barometer's bias).
+Each fix is weighed by what its fix type says the navigation delivers (`FixConfig.sigma_by_fix_type_m`:
+RTK fixed a few centimetres, RTK float decimetres); a plain 3D fix is not used. Its error wanders
+by metres over a minute, and how much cannot be told from the flight: weighing fixes by their
+residuals to the loop-closed trajectory (inflated for their correlation) was tried, and a slowly
+wandering fix and a slowly bent trajectory look alike (README). The alignment's offset takes up a
+constant error (a barometer's bias): the absolute position is no better than the navigation's.
 """
 
 from __future__ import annotations
@@ -37,7 +33,7 @@ log = logging.getLogger(__name__)
 
 @dataclass
 class FixReport:
-    """What the fixes did: how many key frames had one, the sigmas used last and the residuals."""
+    """What the fixes did: how many key frames had one, their median sigmas and the residuals."""
 
     n_fixes: int
     sigma_horizontal_m: float
@@ -70,6 +66,22 @@ def nearest_fixes(
     return np.nonzero(ok)[0], pick[ok]
 
 
+def _types(fix_type: np.ndarray | None) -> set[int]:
+    if fix_type is None:
+        return set()
+    return {int(v) for v in fix_type[np.isfinite(fix_type)]}
+
+
+def fix_sigmas_m(fix_type: np.ndarray | None, cfg: FixConfig) -> np.ndarray:
+    """(N, 3) per-axis standard deviations (m) of fixes of these GPS_FIX_TYPEs (N,); NaN rows for
+    the types not used (and for all where the log has no fix type)."""
+    n = 0 if fix_type is None else len(fix_type)
+    out = np.full((n, 3), np.nan)
+    for t, (h, v) in cfg.sigma_by_fix_type_m.items():
+        out[np.asarray(fix_type) == t] = (h, h, v)
+    return out
+
+
 def fuse_fixes(graph, keyframe_t_ns: np.ndarray, flight: FlightLog, cfg: FixConfig) -> FixReport | None:
     """Solve `graph` (slam.backend.PoseGraph, complete) with the log's telemetry fixes; None, and
     the graph unchanged, when the log has too few good fixes within the key frames' times."""
@@ -85,12 +97,19 @@ def fuse_fixes(graph, keyframe_t_ns: np.ndarray, flight: FlightLog, cfg: FixConf
     fixes = head_fixes(flight, align_cfg, anchor)
     if fixes is None:
         return None
+    sigma = fix_sigmas_m(fixes.fix_type, cfg)
+    used = np.isfinite(sigma).all(axis=1)
+    if not used.any():
+        log.info("no RTK telemetry fix (fix types %s): the loops alone", sorted(_types(fixes.fix_type)))
+        return None
 
     def align(traj: Trajectory) -> np.ndarray | None:
         alignment = estimate_alignment(flight, traj, align_cfg, anchor)
         return alignment.T_world_vio if alignment.source == "telemetry" else None
 
-    return solve_with_fixes(graph, keyframe_t_ns, fixes.t_ns, fixes.p_world, align, cfg)
+    return solve_with_fixes(
+        graph, keyframe_t_ns, fixes.t_ns[used], fixes.p_world[used], sigma[used], align, cfg
+    )
 
 
 def solve_with_fixes(
@@ -98,22 +117,23 @@ def solve_with_fixes(
     keyframe_t_ns: np.ndarray,
     fix_t_ns: np.ndarray,
     fix_p_world_m: np.ndarray,
+    fix_sigma_m: np.ndarray,
     align: Callable[[Trajectory], np.ndarray | None],
     cfg: FixConfig,
 ) -> FixReport | None:
-    """Solve `graph` with body position fixes (t_ns (N,), world positions (N, 3) m); `align(key
-    frames as a Trajectory)` gives T_world_vio (4x4) or None (then nothing is done). Alignment and
-    solve alternate `cfg.iterations` times."""
+    """Solve `graph` with body position fixes (t_ns (N,), world positions (N, 3) m, per-axis
+    standard deviations (N, 3) m); `align(key frames as a Trajectory)` gives T_world_vio (4x4) or
+    None (then nothing is done). Alignment and solve alternate `cfg.iterations` times."""
     kf_t = np.asarray(keyframe_t_ns, np.int64)
     fix_p = np.asarray(fix_p_world_m, dtype=float).reshape(-1, 3)
-    finite = np.isfinite(fix_p).all(axis=1)  # a NaN from the autopilot is no fix
-    fix_t, fix_p = np.asarray(fix_t_ns, np.int64)[finite], fix_p[finite]
+    fix_s = np.broadcast_to(np.asarray(fix_sigma_m, dtype=float), fix_p.shape)
+    finite = np.isfinite(fix_p).all(axis=1) & np.isfinite(fix_s).all(axis=1)  # a NaN is no fix
+    fix_t, fix_p, fix_s = np.asarray(fix_t_ns, np.int64)[finite], fix_p[finite], fix_s[finite]
     keys, idx = nearest_fixes(kf_t, fix_t, int(cfg.max_dt_s * 1e9))
     if len(keys) < cfg.min_fixes:
         log.info("%d key frames with a position fix (need %d): none used", len(keys), cfg.min_fixes)
         return None
-    p_world = fix_p[idx]
-    sigma = np.array([cfg.horizontal_sigma_m, cfg.horizontal_sigma_m, cfg.vertical_sigma_m])
+    p_world, sigma = fix_p[idx], fix_s[idx]
     prefit_h = prefit_v = None
     resid = np.zeros((len(keys), 3))
     for _ in range(cfg.iterations):
@@ -128,8 +148,8 @@ def solve_with_fixes(
         resid = graph.optimise_with_fixes(keys, p_vio, sigma, cfg.huber_k)
     report = FixReport(
         len(keys),
-        float(sigma[0]),
-        float(sigma[2]),
+        float(np.median(sigma[:, 0])),
+        float(np.median(sigma[:, 2])),
         prefit_h,
         prefit_v,
         _robust_scale(resid[:, :2].ravel()),
@@ -137,7 +157,7 @@ def solve_with_fixes(
         cfg.iterations,
     )
     log.info(
-        "%d position fixes in the pose graph: sigma %.3f m horizontal, %.3f m vertical (residuals "
+        "%d position fixes in the pose graph: median sigma %.3f m horizontal, %.3f m vertical (residuals "
         "before %.3f, %.3f m; after %.3f, %.3f m)",
         report.n_fixes,
         report.sigma_horizontal_m,

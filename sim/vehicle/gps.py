@@ -12,6 +12,7 @@ from pydantic import BaseModel, Field
 from sim.state import SkyVisibility
 
 FIX_NONE, FIX_2D, FIX_3D = 1, 2, 3  # GPS_FIX_TYPE (0 = no GPS connected)
+FIX_RTK_FLOAT, FIX_RTK_FIXED = 5, 6
 
 
 class GpsConfig(BaseModel):
@@ -26,6 +27,10 @@ class GpsConfig(BaseModel):
     error_correlation_s: float = Field(60.0, gt=0)
     velocity_sigma_m_s: float = Field(0.05, ge=0)
     hdop_open_sky: float = Field(0.7, gt=0)
+    # an RTK receiver (the sigmas above are then its fixed solution's): it reports RTK fixed with
+    # at least rtk_min_satellites, RTK float with fewer (a 3D fix otherwise)
+    rtk: bool = False
+    rtk_min_satellites: int = Field(8, ge=4)
 
 
 @dataclass
@@ -76,6 +81,8 @@ class GpsReceiver:
             fix = FIX_NONE
         elif sats < self.cfg.min_satellites_3d:
             fix = FIX_2D
+        elif self.cfg.rtk:
+            fix = FIX_RTK_FIXED if sats >= self.cfg.rtk_min_satellites else FIX_RTK_FLOAT
         else:
             fix = FIX_3D
         # Error grows as satellites drop (dilution of precision ~ 1/sqrt(sats)).

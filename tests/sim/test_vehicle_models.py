@@ -14,7 +14,7 @@ from sim.vehicle.battery import Battery, BatteryConfig
 from sim.vehicle.estimator import EstimatorConfig, NavEstimator
 from sim.vehicle.geodesy import GeodeticOrigin
 from sim.vehicle.gimbal import Gimbal, GimbalConfig
-from sim.vehicle.gps import FIX_3D, FIX_NONE, GpsConfig, GpsReceiver
+from sim.vehicle.gps import FIX_3D, FIX_NONE, FIX_RTK_FIXED, FIX_RTK_FLOAT, GpsConfig, GpsReceiver
 from sim.vehicle.wind import WindConfig, WindModel
 
 
@@ -79,6 +79,18 @@ def test_gps_follows_sky_visibility() -> None:
     assert f.fix_type == FIX_NONE and f.satellites < 4
     nan_sky = GpsReceiver(GpsConfig(), np.random.default_rng(1), sky_visibility=lambda p: float("nan"))
     assert _run_gps(nan_sky, 5.0)[-1].fix_type == FIX_NONE  # a broken sky model means no fix, not a crash
+
+
+def test_an_rtk_receiver_reports_fixed_in_the_open_and_float_under_partial_sky() -> None:
+    def half_sky(p: np.ndarray) -> float:
+        return 0.45 if p[0] > 5 else 1.0  # 7 of 16 satellites: a 3D fix, too few for RTK fixed
+
+    cfg = GpsConfig(rtk=True)
+    gps = GpsReceiver(cfg, np.random.default_rng(3), sky_visibility=half_sky)
+    assert _run_gps(gps, 5.0)[-1].fix_type == FIX_RTK_FIXED
+    f = _run_gps(gps, 1.0, p=np.array([10.0, 0.0, 3.0]), t0=5.0)[-1]
+    assert f.fix_type == FIX_RTK_FLOAT and cfg.min_satellites_3d <= f.satellites < cfg.rtk_min_satellites
+    assert _run_gps(GpsReceiver(GpsConfig(), np.random.default_rng(3)), 5.0)[-1].fix_type == FIX_3D
 
 
 def test_estimator_follows_gps_and_drifts_without_it() -> None:

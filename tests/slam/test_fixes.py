@@ -8,7 +8,7 @@ import pytest
 from flightlog import FlightLog
 from slam.backend import PoseGraph
 from slam.config import BackendConfig, FixConfig
-from slam.fixes import fuse_fixes, nearest_fixes, solve_with_fixes
+from slam.fixes import fix_sigmas_m, fuse_fixes, nearest_fixes, solve_with_fixes
 from slam.metrics import ate_rmse_m
 from slam.poses import trajectory_from_poses
 from slam.synthetic import SyntheticFlightConfig, make_flight
@@ -54,15 +54,27 @@ def test_rtk_grade_fixes_bound_the_drift_that_no_loop_corrects(no_revisit):
     vio_ate = _ate(graph, flight)
     assert vio_ate > 0.1  # the drift is real and nothing closes it
     t_ns, p, err = _fixes(flight, 0.03, 60.0, seed=1)
-    report = solve_with_fixes(graph, flight.keyframe_t_ns, t_ns, p, _identity, FixConfig(enabled=True))
+    rtk = fix_sigmas_m(np.full(len(t_ns), 6.0), FixConfig())
+    report = solve_with_fixes(graph, flight.keyframe_t_ns, t_ns, p, rtk, _identity, FixConfig())
     assert report is not None and report.n_fixes >= 0.9 * len(flight.keyframe_t_ns)
     fused = _ate(graph, flight)
     assert fused <= 0.25 * vio_ate
     assert fused <= 2.0 * float(np.sqrt(np.mean(np.sum(err**2, axis=1))))
 
 
-def test_fixes_are_off_unless_asked_for():
-    assert not FixConfig().enabled
+def test_a_wandering_plain_fix_weighed_as_rtk_would_spoil_the_map_so_only_rtk_is_used(flight):
+    """Why a plain 3D fix is not used: its 0.4 m wandering error, weighed at RTK sigmas, drags a
+    loop-closed map to it."""
+    t_ns, p, _ = _fixes(flight, 0.4, 30.0, seed=2)
+    loops_only = _ate(run_backend(flight, flight.true_loops, BackendConfig()), flight)
+    graph = run_backend(flight, flight.true_loops, BackendConfig())
+    keys, idx = nearest_fixes(flight.keyframe_t_ns, t_ns, 60_000_000)
+    graph.optimise_with_fixes(keys, p[idx], np.array([0.03, 0.03, 0.05]), 1.345)
+    assert _ate(graph, flight) > 2.0 * loops_only
+    types = np.array([0, 1, 2, 3, 4, 5, 6, np.nan])
+    sigma = fix_sigmas_m(types, FixConfig())
+    assert np.isnan(sigma[:5]).all() and np.isnan(sigma[7]).all()
+    assert sigma[5].tolist() == [0.3, 0.3, 0.5] and sigma[6].tolist() == [0.03, 0.03, 0.05]
 
 
 def test_nan_fixes_are_dropped_and_too_few_change_nothing(no_revisit):
@@ -72,7 +84,8 @@ def test_nan_fixes_are_dropped_and_too_few_change_nothing(no_revisit):
     t_ns, p, _ = _fixes(flight, 0.03, 60.0, seed=3)
     p[:] = np.nan
     p[:50:10] = 0.0  # five finite fixes
-    assert solve_with_fixes(graph, flight.keyframe_t_ns, t_ns, p, _identity, FixConfig(enabled=True)) is None
+    rtk = fix_sigmas_m(np.full(len(t_ns), 6.0), FixConfig())
+    assert solve_with_fixes(graph, flight.keyframe_t_ns, t_ns, p, rtk, _identity, FixConfig()) is None
     after = np.stack([q.matrix() for q in graph.optimized_poses()])
     assert np.array_equal(before, after)
 
@@ -90,8 +103,5 @@ def test_a_log_without_telemetry_is_left_to_the_loops(no_revisit, euroc_micro):
     """The real EuRoC log has no autopilot telemetry: no fix, the graph as it was."""
     graph = run_backend(no_revisit, [], BackendConfig())
     before = np.stack([q.matrix() for q in graph.optimized_poses()])
-    assert (
-        fuse_fixes(graph, no_revisit.keyframe_t_ns, FlightLog.open(euroc_micro), FixConfig(enabled=True))
-        is None
-    )
+    assert fuse_fixes(graph, no_revisit.keyframe_t_ns, FlightLog.open(euroc_micro), FixConfig()) is None
     assert np.array_equal(before, np.stack([q.matrix() for q in graph.optimized_poses()]))
