@@ -7,8 +7,10 @@ verification and optimisation.
     python bench/slam.py --log LOGDIR --vio traj.tum   # ... on a real VIO trajectory (vio/)
     python bench/slam.py --render DIR          # render a revisiting sweep flight first (slow)
 
-Baselines in the same run: VIO-only ATE for the ATE columns; for timings, the ORB feature
-extraction of the same key frames (the part every visual front end pays).
+Baselines in the same run: VIO-only ATE for the ATE columns; the loops alone (no telemetry
+fixes) for the fixes' effect on a log with RTK telemetry (slam/fixes.py), the ATE and the world
+position error through the telemetry alignment; for timings, the ORB feature extraction of the
+same key frames (the part every visual front end pays).
 """
 
 # ruff: noqa: E402  (sys.path is fixed before the imports, see below)
@@ -139,6 +141,10 @@ def bench_pipeline(logdir: Path, vio_path: Path | None, cfg: SlamConfig, out: Pa
     t0 = time.perf_counter()
     result, slam = run_log(log, vio, vio_states=states, cfg=cfg)
     wall_s = time.perf_counter() - t0
+    loops_only = None
+    if result.fixes is not None:
+        no_fixes = cfg.model_copy(update={"fixes": cfg.fixes.model_copy(update={"enabled": False})})
+        loops_only, _ = run_log(log, vio, vio_states=states, cfg=no_fixes)
     inside = (vio.t_ns >= gt_full.t_ns[0]) & (vio.t_ns <= gt_full.t_ns[-1])
     gt = gt_full.interpolate(vio.t_ns[inside])
     ate_vio = ate_rmse_m(Trajectory(vio.t_ns[inside], vio.p_world_body[inside], vio.q_world_body[inside]), gt)
@@ -179,7 +185,45 @@ def bench_pipeline(logdir: Path, vio_path: Path | None, cfg: SlamConfig, out: Pa
         )
     console.print(t2)
     console.print(f"ATE: VIO {ate_vio:.3f} m -> SLAM {ate_slam:.3f} m (ratio {ate_slam / ate_vio:.2f})")
+    if loops_only is not None:
+        t3 = Table(title=f"telemetry fixes ({result.fixes.n_fixes} key frames; baseline: the loops alone)")
+        for col in ("trajectory", "ATE m", "world error rms m", "median", "max"):
+            t3.add_column(col, justify="right")
+        for name, traj in (
+            ("VIO", vio),
+            ("loops", loops_only.corrected),
+            ("loops + fixes", result.corrected),
+        ):
+            w = _world_error_m(log, traj)
+            row = [f"{ate_rmse_m(traj, gt):.3f}"]
+            row += (
+                [f"{np.sqrt(np.mean(w**2)):.3f}", f"{np.median(w):.3f}", f"{w.max():.3f}"]
+                if w is not None
+                else [""] * 3
+            )
+            t3.add_row(name, *row)
+        console.print(t3)
     _plot(gt, vio, result.corrected, out / f"slam_{logdir.name}.png")
+
+
+def _world_error_m(log: FlightLog, traj: Trajectory) -> np.ndarray | None:
+    """|position - truth| (m) of `traj` taken to the world by the telemetry alignment (as
+    registration does), or None without telemetry."""
+    from registration.align import estimate_alignment
+    from registration.georef import anchor_of
+
+    try:
+        anchor = anchor_of(log)
+    except Exception:
+        anchor = None
+    alignment = estimate_alignment(log, traj, None, anchor)
+    if alignment.source != "telemetry":
+        return None
+    world = alignment.apply(traj)
+    gt = log.groundtruth.trajectory
+    inside = (world.t_ns >= gt.t_ns[0]) & (world.t_ns <= gt.t_ns[-1])
+    truth = gt.interpolate(world.t_ns[inside]).p_world_body
+    return np.linalg.norm(world.p_world_body[inside] - truth, axis=1)
 
 
 def _plot(gt: Trajectory, vio: Trajectory, slam_traj: Trajectory, path: Path) -> None:

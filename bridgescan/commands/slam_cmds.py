@@ -87,6 +87,13 @@ def slam_command(
         f"{c.confirmed} confirmed, [bold]{len(result.accepted)}[/] accepted; largest correction "
         f"{dt:.3f} m / {dr * 57.2958:.2f} deg; covariances from {'the VIO' if states else 'the drift model'}"
     )
+    if result.fixes is not None:
+        f = result.fixes
+        con.print(
+            f"telemetry fixes (RTK) on {f.n_fixes} key frames: {f.prefit_horizontal_m:.3f} m horizontal, "
+            f"{f.prefit_vertical_m:.3f} m vertical from the loop-closed path before, "
+            f"{f.residual_horizontal_m:.3f} / {f.residual_vertical_m:.3f} m after"
+        )
     ms = result.timings.mean()
     con.print("ms per key frame: " + ", ".join(f"{k.removesuffix('_ms')} {v:.1f}" for k, v in ms.items()))
     for name, path in paths.items():

@@ -217,7 +217,13 @@ def _run_slam(log_dir: Path, out: Outputs, cfg: PipelineConfig) -> None:
         FlightLog.open(log_dir), traj, vio_states=states, vocabulary=Vocabulary.default(), cfg=cfg.slam
     )
     write_outputs(result, system, out.traj_slam)
-    log.info("slam: %d key frames, %d loops accepted", len(result.keyframe_t_ns), len(result.accepted))
+    fixes = result.fixes.n_fixes if result.fixes is not None else 0
+    log.info(
+        "slam: %d key frames, %d loops accepted, %d with an RTK telemetry fix",
+        len(result.keyframe_t_ns),
+        len(result.accepted),
+        fixes,
+    )
 
 
 def _run_detect(log_dir: Path, out: Outputs, cfg: PipelineConfig, model: Path) -> None:
