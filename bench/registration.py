@@ -88,7 +88,9 @@ _spec.loader.exec_module(_scans)
 # default); on request with either evidence, "relief-lr-full": the left-right check over the
 # right image's full width, so the left image's last columns kept
 # (`SgbmConfig.full_width_lr_check`), "relief-padded-left": that and the left image's first
-# columns matched too (`SgbmConfig.match_left_edge`))
+# columns matched too (`SgbmConfig.match_left_edge`), "relief-skeleton-length": a crack's length
+# from the whole skeleton of its cells less spurs, not its band's centreline
+# (`MeasureConfig.crack_length` "skeleton"; the previous default))
 ORACLE_CONFIGS = (
     "gt",
     "stereo",
@@ -121,6 +123,7 @@ CONFIGS = (
     "relief-unsplit",
     "relief-near",
     "relief-far",
+    "relief-skeleton-length",
     "plain-vote",
 )
 
@@ -170,6 +173,7 @@ VARIANTS: dict[str, dict[str, object]] = {
     "relief-unsplit": {"regions.crack_split_gap_m": None},
     "relief-near": {"depth.max_depth_m": 2.5},
     "relief-far": {"depth.max_depth_m": 4.0},
+    "relief-skeleton-length": {"measure.crack_length": "skeleton"},
     "plain-vote": {
         "vote.incidence_weight_exp": 0.0,
         "measure.crack_seg_valley_share": 0.0,

@@ -144,6 +144,12 @@ class MeasureConfig(_Model):
     spall_search_m: float = Field(0.06, ge=0.0)  # the depression is searched this far around the votes
     raster_m: float = Field(0.004, gt=0.0)  # outline and crack skeleton raster on the region's plane
     crack_spur_m: float = Field(0.025, ge=0.0)  # skeleton side branches shorter than this are spurs
+    # a crack's length: "centreline", its cells' band's trunk and the side branches longer than
+    # `crack_branch_radii` half-widths of the band plus the spur (registration/centreline.py); or
+    # "skeleton", the whole skeleton less spurs (the previous default: it counts every bump of a
+    # wide band's edge, +124% on the demo's crack with the telemetry fixes, README)
+    crack_length: Literal["centreline", "skeleton"] = "centreline"
+    crack_branch_radii: float = Field(5.0, ge=0.0)
     width_views: int = Field(5, ge=1)  # crack width from this many best views
     crack_width: CrackWidthConfig = Field(default_factory=CrackWidthConfig)
     crack_footprint_px: int = Field(4, ge=1)  # crack pixels this close to the region's projected cells

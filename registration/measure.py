@@ -3,9 +3,10 @@
 - Surface: a RANSAC plane (seeded, reproducible) through the cells of a ring around the region.
 - Spalling: extent from the cells below that plane (or the voted cells), opening area (cell areas
   projected on the plane), max and mean depth below the plane, volume = sum(depth x projected area).
-- Crack: length of the skeleton of its cells on the plane; width from the image of the best views
-  (registration/crackwidth.py: the integrated darkening across the crack over its interior
-  contrast, sub-pixel; or the binary distance-transform width), the median over the views.
+- Crack: length of the centreline of its cells' band on the plane (registration/centreline.py);
+  width from the image of the best views (registration/crackwidth.py: the integrated darkening
+  across the crack over its interior contrast, sub-pixel; or the binary distance-transform width),
+  the median over the views.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import numpy as np
 from scipy.spatial import ConvexHull, cKDTree
 
 from flightlog import CLASS_ID, CameraCalibration
+from registration.centreline import centreline_length_px
 from registration.config import MeasureConfig
 from registration.crackwidth import ViewWidths, view_widths
 from registration.fusion import SurfaceMap
@@ -206,9 +208,13 @@ class RegionMeasurer:
             m.volume_m3 = float((depth * proj_area).sum())
             m.depth_source = "mesh"
         else:
-            skel = thin(smooth_mask(raster.mask, 0.5 * self.voxel_m / self.cfg.raster_m))
+            band = smooth_mask(raster.mask, 0.5 * self.voxel_m / self.cfg.raster_m)
             spur_px = round(self.cfg.crack_spur_m / self.cfg.raster_m)
-            m.length_m = pruned_length_px(skel, spur_px) * self.cfg.raster_m
+            if self.cfg.crack_length == "centreline":
+                length_px = centreline_length_px(band, spur_px, self.cfg.crack_branch_radii)
+            else:
+                length_px = pruned_length_px(thin(band), spur_px)
+            m.length_m = length_px * self.cfg.raster_m
             widths = self._crack_widths(cells, records, best, images, plane)
             if widths:
                 m.mean_width_m = float(np.median([w.mean_m for w in widths]))

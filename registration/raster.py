@@ -95,7 +95,7 @@ def _thinning_kernels() -> list[np.ndarray]:
 
 
 _KERNELS = _thinning_kernels()
-_KULPA_ORTH, _KULPA_DIAG = 0.948, 1.343  # Kulpa (1977), unbiased chain-code length
+KULPA_ORTH, KULPA_DIAG = 0.948, 1.343  # Kulpa (1977), unbiased chain-code length
 
 
 def thin(mask: np.ndarray, max_iterations: int = 500) -> np.ndarray:
@@ -120,7 +120,7 @@ def skeleton_length_px(skel: np.ndarray) -> float:
     n_orth = np.count_nonzero(s[:, :-1] & s[:, 1:]) + np.count_nonzero(s[:-1] & s[1:])
     dr = s[:-1, :-1] & s[1:, 1:] & ~(s[:-1, 1:] | s[1:, :-1])
     dl = s[:-1, 1:] & s[1:, :-1] & ~(s[:-1, :-1] | s[1:, 1:])
-    return float(_KULPA_ORTH * n_orth + _KULPA_DIAG * (np.count_nonzero(dr) + np.count_nonzero(dl)))
+    return float(KULPA_ORTH * n_orth + KULPA_DIAG * (np.count_nonzero(dr) + np.count_nonzero(dl)))
 
 
 def endpoints(skel: np.ndarray) -> np.ndarray:
