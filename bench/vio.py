@@ -5,8 +5,9 @@
     python bench/vio.py --logs DIR [DIR ..]  # also any flight log (e.g. from `bridgescan simulate`)
 
 Per log, in the same process and on one core (BLAS and OpenCV limited to one thread): the
-full VIO, the VIO without zero-velocity updates, and IMU-only dead reckoning (same
-initialisation and propagation). Reported: ATE RMSE after SE(3) alignment (m and % of the
+full VIO (its written trajectory, fixed-lag smoothed, and the same run's filter estimates, as a
+live consumer gets them: the baseline), the VIO without zero-velocity updates, and IMU-only dead
+reckoning (same initialisation and propagation). Reported: ATE RMSE after SE(3) alignment (m and % of the
 distance flown), RPE per metre, drift of a still log, ms per frame split into image
 reading, front end, propagation and update, and the real-time factor (data time over
 processing time; 752x480 at 20 Hz). Simulated flights are rendered by sim/ (FlightRecorder
@@ -136,15 +137,25 @@ def run_variants(log_dir: Path, rpe_delta_m: float) -> list[dict]:
     log = FlightLog.open(log_dir)
     gt = log.groundtruth.trajectory if log.has_groundtruth else None
     rows = []
-    variants = [("vio", {}), ("vio, no ZUPT", {"zupt": False}), ("IMU only", {"imu_only": True})]
+    # "vio, filtered": the same run's filter estimates, as a live consumer gets them (the baseline
+    # of the written, fixed-lag smoothed trajectory)
+    variants = [
+        ("vio", {}),
+        ("vio, filtered", {"filtered": True}),
+        ("vio, no ZUPT", {"zupt": False}),
+        ("IMU only", {"imu_only": True}),
+    ]
     results = {}
     for name, kw in variants:
         options = vio.VioOptions()
         if kw.get("zupt") is False:
             options.zupt.enabled = False
         t0 = time.perf_counter()
-        res = vio.run_dead_reckoning(log, options) if kw.get("imu_only") else vio.run(log, options)
-        wall = time.perf_counter() - t0
+        if kw.get("filtered"):
+            res = results["vio"]  # the same run
+        else:
+            res = vio.run_dead_reckoning(log, options) if kw.get("imu_only") else vio.run(log, options)
+        wall = time.perf_counter() - t0 if not kw.get("filtered") else rows[0]["wall_s"]
         results[name] = res
         row = {
             "log": log_dir.name,
@@ -157,7 +168,7 @@ def run_variants(log_dir: Path, rpe_delta_m: float) -> list[dict]:
         }
         row["resets"] = res.warnings.count_kind("filter_reset")
         if gt is not None and len(res) > 1:
-            traj = res.trajectory()
+            traj = res.trajectory(smoothed=not kw.get("filtered"))
             err = vio.evaluate_trajectory(traj, gt, rpe_delta=rpe_delta_m, rpe_unit="m")
             row.update(err.to_dict())
             if name != "IMU only":

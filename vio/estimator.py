@@ -58,6 +58,9 @@ class StereoMsckf:
         self._pending_reset = False
         self._waiting_warned = False
         self._last_gap_warned: int | None = None
+        # t_ns -> (R_world_imu, p_imu_in_world) of each frame's clone when it left the window: the
+        # fixed-lag smoothed pose, refined by every update while the clone was in it
+        self.smoothed: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self.frame_period_ns = int(1e9 / rig.rate_hz) if rig.rate_hz > 0 else 50_000_000
 
     # ------------------------------------------------------------------ input
@@ -274,7 +277,14 @@ class StereoMsckf:
 
     def _drop_clone(self, i: int) -> None:
         clone = self.state.marginalize_clone(i)
+        self.smoothed[clone.t_ns] = (clone.R_world_imu.copy(), clone.p_imu_in_world.copy())
         self.features.remove_observations_at(clone.t_ns)
+
+    def record_window(self) -> None:
+        """Record the clones still in the window as smoothed (at the end of a run: no later update
+        will refine them)."""
+        for clone in self.state.clones if self.state is not None else []:
+            self.smoothed[clone.t_ns] = (clone.R_world_imu.copy(), clone.p_imu_in_world.copy())
 
     def _reset(self, t_frame: int, message: str, *, keep_velocity: bool = False) -> None:
         """Restart from the current pose with wide uncertainty; clones and feature tracks are dropped.

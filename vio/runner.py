@@ -114,7 +114,14 @@ def run(
     else:
         estimates = list(run_iter(log, options, vio=vio))
     duration = float(pairs_t[-1] - pairs_t[0]) * 1e-9 if len(pairs_t) > 1 else 0.0
-    return VioResult(estimates, vio.warnings, frames_in=len(pairs_t), duration_s=duration)
+    vio.filter.record_window()
+    return VioResult(
+        estimates,
+        vio.warnings,
+        frames_in=len(pairs_t),
+        duration_s=duration,
+        smoothed=dict(vio.filter.smoothed),
+    )
 
 
 def _copy_log_issues(log: FlightLog, warnings: VioWarnings) -> None:

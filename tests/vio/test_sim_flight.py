@@ -20,6 +20,11 @@ def test_vio_on_a_simulated_flight(sim_flight):
     err = vio.evaluate_trajectory(result.trajectory(), gt)
     assert err.distance_m > 2.0
     assert err.ape_rmse_pct < 1.0, err
+    # The written trajectory is fixed-lag smoothed (each clone as it left the window): over 0.5 s
+    # it is closer to the truth than the filter's estimates at each frame.
+    short = vio.evaluate_trajectory(result.trajectory(), gt, rpe_delta=0.5, rpe_unit="s")
+    live = vio.evaluate_trajectory(result.trajectory(smoothed=False), gt, rpe_delta=0.5, rpe_unit="s")
+    assert short.rpe_trans_rmse_m < live.rpe_trans_rmse_m, (short, live)
     # Consistency: 6-dof pose NEES against the ground truth (gauge removed at the first pose).
     # Measured: median about 8 (ideal 6) at this half resolution; the bound catches a lost filter.
     nees = vio.pose_nees(result.estimates, gt)
