@@ -146,6 +146,11 @@ class FixConfig(_Model):
     huber_k: float = Field(1.345, gt=0.0)  # robust kernel of each fix, in sigmas
     iterations: int = Field(2, ge=1)  # align the fixes and solve this often
     min_fixes: int = Field(20, ge=1)  # fewer key frames with a fix: none used
+    # the autopilot's position errors are correlated over about this long (its filter, the
+    # receiver's multipath): the fixes within it count as one, each sigma x sqrt(the number of key
+    # frame fixes in it). 0: each fix independent (the previous default; on the demo flights it
+    # moved neighbouring key frames apart, README)
+    correlation_s: float = Field(4.0, ge=0.0)
 
 
 class SlamConfig(_Model):

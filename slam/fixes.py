@@ -112,6 +112,16 @@ def fuse_fixes(graph, keyframe_t_ns: np.ndarray, flight: FlightLog, cfg: FixConf
     )
 
 
+def correlation_inflation(fix_t_ns: np.ndarray, correlation_s: float) -> float:
+    """sqrt(the mean number of fixes within `correlation_s`): the factor on each fix's sigma that
+    makes the fixes within one correlation time weigh as one independent fix (at least 1)."""
+    t = np.sort(np.asarray(fix_t_ns, np.int64))
+    if len(t) < 2 or correlation_s <= 0:
+        return 1.0
+    rate_hz = (len(t) - 1) / max((t[-1] - t[0]) * 1e-9, 1e-9)
+    return float(np.sqrt(max(1.0, correlation_s * rate_hz)))
+
+
 def solve_with_fixes(
     graph,
     keyframe_t_ns: np.ndarray,
@@ -133,7 +143,7 @@ def solve_with_fixes(
     if len(keys) < cfg.min_fixes:
         log.info("%d key frames with a position fix (need %d): none used", len(keys), cfg.min_fixes)
         return None
-    p_world, sigma = fix_p[idx], fix_s[idx]
+    p_world, sigma = fix_p[idx], fix_s[idx] * correlation_inflation(fix_t[idx], cfg.correlation_s)
     prefit_h = prefit_v = None
     resid = np.zeros((len(keys), 3))
     for _ in range(cfg.iterations):
