@@ -8,7 +8,7 @@ import pytest
 from flightlog import FlightLog
 from slam.backend import PoseGraph
 from slam.config import BackendConfig, FixConfig
-from slam.fixes import fix_sigmas_m, fuse_fixes, nearest_fixes, solve_with_fixes
+from slam.fixes import correlation_inflation, fix_sigmas_m, fuse_fixes, nearest_fixes, solve_with_fixes
 from slam.metrics import ate_rmse_m
 from slam.poses import trajectory_from_poses
 from slam.synthetic import SyntheticFlightConfig, make_flight
@@ -105,3 +105,11 @@ def test_a_log_without_telemetry_is_left_to_the_loops(no_revisit, euroc_micro):
     before = np.stack([q.matrix() for q in graph.optimized_poses()])
     assert fuse_fixes(graph, no_revisit.keyframe_t_ns, FlightLog.open(euroc_micro), FixConfig()) is None
     assert np.array_equal(before, np.stack([q.matrix() for q in graph.optimized_poses()]))
+
+
+def test_fixes_within_a_correlation_time_count_as_one():
+    t_4hz = np.arange(400) * 250_000_000  # 100 s of fixes at 4 Hz
+    assert correlation_inflation(t_4hz, 4.0) == pytest.approx(4.0, rel=0.01)  # 16 fixes in 4 s
+    assert correlation_inflation(t_4hz, 0.0) == 1.0  # independent
+    assert correlation_inflation(np.arange(10) * 10_000_000_000, 4.0) == 1.0  # one per 10 s
+    assert correlation_inflation(t_4hz[:1], 4.0) == 1.0
