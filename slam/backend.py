@@ -214,16 +214,9 @@ class PoseGraph:
         """Batch Levenberg-Marquardt over the odometry, the accepted loops (robust) and a position
         fix p_vio_m[i] (m, VIO frame) of the body at key frame keys[i], with per-axis standard
         deviations sigma_m[i] ((K, 3), or (3,) for all) and a Huber kernel of huber_k sigmas; from
-        the current estimate,
-        which it replaces. Call after the last key frame (iSAM2 is not updated). Returns the fixes'
-        residuals (K, 3), estimate minus fix."""
-        graph = gtsam.NonlinearFactorGraph()
-        for i in range(self._odometry.size()):
-            f = self._odometry.at(i)
-            if isinstance(f, gtsam.BetweenFactorPose3):
-                graph.add(f)
-        for loop in self.accepted_loops:
-            graph.add(self._loop_factor(loop, robust=True))
+        the current estimate, which it replaces. Call after the last key frame (iSAM2 is not
+        updated). Returns the fixes' residuals (K, 3), estimate minus fix."""
+        graph = self._odometry_and_loops(robust=True)
         sigmas = np.broadcast_to(np.asarray(sigma_m, dtype=float), (len(keys), 3))
         huber = gtsam.noiseModel.mEstimator.Huber.Create(huber_k)
         for k, p, sig in zip(keys, p_vio_m, sigmas, strict=True):
@@ -231,11 +224,8 @@ class PoseGraph:
             graph.add(gtsam.GPSFactor(X(int(k)), gtsam.Point3(*map(float, p)), noise))
         loose = gtsam.noiseModel.Diagonal.Sigmas(np.array([0.1] * 3 + [10.0] * 3))  # numerical anchor only
         graph.add(gtsam.PriorFactorPose3(X(0), self._estimate[0], loose))
-        initial = gtsam.Values()
-        for k, pose in enumerate(self._estimate):
-            initial.insert(X(k), pose)
         params = gtsam.LevenbergMarquardtParams()
-        result = gtsam.LevenbergMarquardtOptimizer(graph, initial, params).optimize()
+        result = gtsam.LevenbergMarquardtOptimizer(graph, self._estimate_values(), params).optimize()
         self._estimate = [result.atPose3(X(k)) for k in range(len(self._estimate))]
         self.n_fixes = len(keys)
         self.n_optimisations += 1
@@ -256,16 +246,23 @@ class PoseGraph:
 
     def write_g2o(self, path: Path | str) -> None:
         """The graph (odometry and accepted loops, Gaussian models) and the estimate as a g2o file."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        gtsam.writeG2o(self._odometry_and_loops(robust=False), self._estimate_values(), str(path))
+
+    def _odometry_and_loops(self, robust: bool) -> gtsam.NonlinearFactorGraph:
+        """The odometry's BetweenFactors and the accepted loops (robust or Gaussian models)."""
         graph = gtsam.NonlinearFactorGraph()
         for i in range(self._odometry.size()):
             f = self._odometry.at(i)
             if isinstance(f, gtsam.BetweenFactorPose3):
                 graph.add(f)
         for loop in self.accepted_loops:
-            graph.add(self._loop_factor(loop, robust=False))
+            graph.add(self._loop_factor(loop, robust=robust))
+        return graph
+
+    def _estimate_values(self) -> gtsam.Values:
         values = gtsam.Values()
         for k, pose in enumerate(self._estimate):
             values.insert(X(k), pose)
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        gtsam.writeG2o(graph, values, str(path))
+        return values

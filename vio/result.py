@@ -111,22 +111,23 @@ class VioResult:
         nan66 = np.full((6, 6), np.nan)
         timings = self.timings()
         names = list(timings)
-        traj = self.trajectory()
-        _, _, smoothed = self.poses() if n else (None, None, np.zeros(0, bool))
+        R, p, smoothed = self.poses()
+        q = Rotation.from_matrix(R).as_quat(scalar_first=True) if n else np.zeros((0, 4))
+        filtered = self.trajectory(smoothed=False)
         return {
             "t_ns": np.array([e.t_ns for e in est], dtype=np.int64),
             "t_imu_ns": np.array([e.t_imu_ns for e in est], dtype=np.int64),
-            "p_imu_in_world": traj.p_world_body,
-            "q_world_imu": traj.q_world_body,
+            "p_imu_in_world": p,
+            "q_world_imu": q,
             "smoothed": smoothed,
-            "p_imu_in_world_filtered": self.trajectory(smoothed=False).p_world_body,
-            "q_world_imu_filtered": self.trajectory(smoothed=False).q_world_body,
+            "p_imu_in_world_filtered": filtered.p_world_body,
+            "q_world_imu_filtered": filtered.q_world_body,
             "v_imu_in_world": np.stack([e.v_imu_in_world for e in est]) if n else np.zeros((0, 3)),
             "gyro_bias_rad_s": np.stack([e.gyro_bias_rad_s for e in est]) if n else np.zeros((0, 3)),
             "accel_bias_m_s2": np.stack([e.accel_bias_m_s2 for e in est]) if n else np.zeros((0, 3)),
             "cov_pose": np.stack([e.cov_pose for e in est]) if n else np.zeros((0, 6, 6)),
             "cov_pose_world": np.stack([e.cov_pose_world for e in est]) if n else np.zeros((0, 6, 6)),
-            "T_prev_cur": self._relative_motions(nan44) if n else np.zeros((0, 4, 4)),
+            "T_prev_cur": self._relative_motions(R, p, nan44) if n else np.zeros((0, 4, 4)),
             "cov_rel": np.stack([e.cov_rel if e.cov_rel is not None else nan66 for e in est])
             if n
             else np.zeros((0, 6, 6)),
@@ -139,9 +140,9 @@ class VioResult:
             "timings_ms": np.stack([timings[k] for k in names], axis=1) if n else np.zeros((0, len(names))),
         }
 
-    def _relative_motions(self, nan44: np.ndarray) -> np.ndarray:
-        """T_prev_cur (N, 4, 4) between consecutive written poses, where the filter gave one."""
-        R, p, _ = self.poses()
+    def _relative_motions(self, R: np.ndarray, p: np.ndarray, nan44: np.ndarray) -> np.ndarray:
+        """T_prev_cur (N, 4, 4) between consecutive written poses R (N, 3, 3), p (N, 3), where the
+        filter gave one."""
         T = np.tile(np.eye(4), (len(R), 1, 1))
         T[:, :3, :3], T[:, :3, 3] = R, p
         out = np.stack([nan44] * len(R))
